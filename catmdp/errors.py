@@ -1,0 +1,74 @@
+"""Typed exceptions of catmdp, all in one module.
+
+Every error names the offending state or action (by index, and by label where
+the MDP carries labels) so that bad input never surfaces as a numpy crash.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class CatMDPError(Exception):
+    """Base class of every error raised by catmdp."""
+
+
+class MDPValidationError(CatMDPError, ValueError):
+    """An MDP's data violates Definition 1 (shapes, ranges, distributions)."""
+
+
+class ExactOverflowError(CatMDPError, OverflowError):
+    """An exact rational does not fit the 63-bit integer representation."""
+
+
+class MorphismError(CatMDPError, ValueError):
+    """A pair (f, g) violates one of the three conditions of a morphism.
+
+    ``violations`` lists each failing (condition, action, lhs, rhs).
+    """
+
+    def __init__(self, message: str, violations: tuple = ()):
+        super().__init__(message)
+        self.violations = tuple(violations)
+
+
+class CompositionError(CatMDPError, ValueError):
+    """Two morphisms do not compose: the target of one is not the source of the other."""
+
+
+class FactorizationError(CatMDPError, ValueError):
+    """A morphism does not factor through the given one."""
+
+
+class ColimitError(CatMDPError, ValueError):
+    """A diagram or cocone is malformed, or an input map is not a morphism."""
+
+
+class ZigZagError(CatMDPError, ValueError):
+    """A zig-zag diagram is malformed (lengths, sources, targets, subprocess legs)."""
+
+
+class SolverError(CatMDPError, ValueError):
+    """A solver was given an unsupported problem (e.g. gamma = 1 with a non-terminating policy)."""
+
+
+class ConvergenceError(SolverError):
+    """An iterative solver hit its iteration limit before its error bound was met."""
+
+
+class FileFormatError(CatMDPError, ValueError):
+    """A file is missing, corrupt, truncated, or not of the expected format."""
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One failed condition of a morphism at one source action (or state)."""
+
+    condition: str  # "psi", "T", "R", or a structural name
+    index: int  # source action (or state) index
+    where: str  # human-readable name of the action/state
+    lhs: object
+    rhs: object
+
+    def __str__(self) -> str:
+        return f"[{self.condition}] at {self.where}: {self.lhs!r} != {self.rhs!r}"
