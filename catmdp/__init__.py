@@ -5,6 +5,14 @@ Reinforcement Learning".  See ``docs/`` for the tutorial and the errata.
 """
 
 from . import errors, exact
+from .colimit import Colimit, colimit, coequalizer, coproduct, disjoint_union, pushout
 from .mdp import ATOL, MDP, empty_mdp, point_mdp
+from .morphism import Morphism, identity, initial, terminal
+from .subprocess import closed_actions, factor, inclusion, puncture, subprocess
+from .zigzag import ZigZag, zigzag
 
-__all__ = ["ATOL", "MDP", "empty_mdp", "errors", "exact", "point_mdp"]
+__all__ = [
+    "ATOL", "MDP", "Colimit", "Morphism", "ZigZag", "closed_actions", "coequalizer", "colimit",
+    "coproduct", "disjoint_union", "empty_mdp", "errors", "exact", "factor", "identity", "inclusion",
+    "initial", "point_mdp", "puncture", "pushout", "subprocess", "terminal", "zigzag",
+]

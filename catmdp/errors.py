@@ -71,4 +71,20 @@ class Violation:
     rhs: object
 
     def __str__(self) -> str:
-        return f"[{self.condition}] at {self.where}: {self.lhs!r} != {self.rhs!r}"
+        left, right = _SIDES.get(self.condition, ("lhs", "rhs"))
+        return f"[{self.condition}] at {self.where}: {left} = {_fmt(self.lhs)} but {right} = {_fmt(self.rhs)}"
+
+
+_SIDES = {
+    "psi": ("f(psi1(a))", "psi2(g(a))"),
+    "T": ("f_* T1(a)", "T2(g(a))"),
+    "R": ("R1(a)", "R2(g(a))"),
+}
+
+
+def _fmt(x) -> str:
+    if isinstance(x, dict):
+        return "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in x.items()) + "}"
+    if isinstance(x, float):
+        return f"{x:.12g}"
+    return str(x)

@@ -109,3 +109,16 @@ def floats_to_fractions(values: np.ndarray, max_denominator: int | None) -> np.n
         fr = Fraction(v)
         out[i] = fr.limit_denominator(max_denominator) if max_denominator else fr
     return out
+
+
+def exact_matvec(M, v: np.ndarray) -> np.ndarray:
+    """T(a) . v for every action a of an exact MDP, as an object array of Fraction.
+
+    ``v`` is an object array of Fractions over the states (ints are promoted).
+    """
+    if M.n_actions == 0:
+        return np.zeros(0, dtype=object)
+    v = np.array([Fraction(x) for x in v], dtype=object) if len(v) and not isinstance(v[0], Fraction) else v
+    prod = M.T_num.astype(object) * v[M.T.indices]
+    sums = np.add.reduceat(prod, M.T.indptr[:-1])
+    return sums / M.T_den.astype(object)

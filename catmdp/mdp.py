@@ -96,6 +96,11 @@ class MDP:
         np.cumsum(self.action_counts, out=out[1:])
         return out
 
+    @cached_property
+    def T_num_csr(self) -> sp.csr_array:
+        """Exact numerators as an int64 csr_array (same structure as ``T``)."""
+        return sp.csr_array((self.T_num, self.T.indices, self.T.indptr), shape=self.T.shape)
+
     def actions_at(self, s: int) -> np.ndarray:
         """The pre-image psi^-1(s), in increasing index order."""
         o, st = self.action_order, self.action_starts
