@@ -145,6 +145,12 @@ class Morphism:
         pairs = self.g * max(1, M1.n_states) + M1.psi
         return len(np.unique(pairs)) == M1.n_actions
 
+    def kind(self) -> str:
+        """'full' (full subprocess), 'subprocess' (injective) or 'morphism'."""
+        if self.is_injective():
+            return "full" if self.is_full() else "subprocess"
+        return "morphism"
+
     def is_homomorphism(self) -> bool:
         """Surjective on states and, at every source state s, onto the target actions at f(s)
         (an MDP homomorphism in the sense of Ravindran and Barto; these preserve v*)."""

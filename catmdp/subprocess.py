@@ -17,19 +17,24 @@ from .morphism import Morphism
 
 
 def _state_indices(M: MDP, states) -> np.ndarray:
-    arr = np.asarray(states)
-    if arr.dtype == bool:
-        if arr.shape != (M.n_states,):
-            raise MDPValidationError(f"state mask has shape {arr.shape}, expected ({M.n_states},)")
-        return np.flatnonzero(arr)
-    if arr.size and arr.dtype.kind not in "iu":
+    """Sorted state indices from a boolean mask, integer indices, or a list of labels
+    (any non-integer element makes the list a list of labels, so tuple labels work)."""
+    if isinstance(states, (list, tuple)) and any(
+            not isinstance(x, (int, np.integer)) or isinstance(x, bool) for x in states):
         if M.state_labels is None:
             raise MDPValidationError("states given by label, but the MDP has no state labels")
         index = {lab: i for i, lab in enumerate(M.state_labels)}
         missing = [x for x in states if x not in index]
         if missing:
             raise MDPValidationError(f"unknown state label {missing[0]!r}")
-        arr = np.array([index[x] for x in states], dtype=np.int64)
+        return np.unique(np.array([index[x] for x in states], dtype=np.int64))
+    arr = np.asarray(states)
+    if arr.dtype == bool:
+        if arr.shape != (M.n_states,):
+            raise MDPValidationError(f"state mask has shape {arr.shape}, expected ({M.n_states},)")
+        return np.flatnonzero(arr)
+    if arr.size and arr.dtype.kind not in "iu":
+        raise MDPValidationError(f"states must be a mask, indices or labels, got dtype {arr.dtype}")
     arr = arr.astype(np.int64).ravel()
     bad = np.flatnonzero((arr < 0) | (arr >= M.n_states))
     if len(bad):
