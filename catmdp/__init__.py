@@ -9,10 +9,14 @@ from .colimit import Colimit, colimit, coequalizer, coproduct, disjoint_union, p
 from .mdp import ATOL, MDP, empty_mdp, point_mdp
 from .morphism import Morphism, identity, initial, terminal
 from .subprocess import closed_actions, factor, inclusion, puncture, subprocess
+from .solve import SolveResult, evaluate, policy_iteration, solve, value_iteration
+from .theorem3 import Theorem3Report, check_theorem3, stitched_policy
 from .zigzag import ZigZag, zigzag
 
 __all__ = [
     "ATOL", "MDP", "Colimit", "Morphism", "ZigZag", "closed_actions", "coequalizer", "colimit",
     "coproduct", "disjoint_union", "empty_mdp", "errors", "exact", "factor", "identity", "inclusion",
     "initial", "point_mdp", "puncture", "pushout", "subprocess", "terminal", "zigzag",
+    "SolveResult", "evaluate", "policy_iteration", "solve", "value_iteration",
+    "Theorem3Report", "check_theorem3", "stitched_policy",
 ]

@@ -10,8 +10,9 @@ denominator, no intermediate ever exceeds the denominator: the integer
 arithmetic cannot overflow.  Rewards are exact ``fractions.Fraction`` objects
 (one per action; comparisons are O(|A|)).
 
-Measured choice (``python benchmarks/bench_exact.py --repr``): int64 rows beat an
-object array of ``Fraction`` by two orders of magnitude on pushforward checks.
+Measured choice (``python benchmarks/bench_exact.py --repr``, 10^5 states, 8x10^5
+transitions): against an object array of ``Fraction``, a pushforward is 4x faster
+and comparing two pushforwards (the morphism check) 590x faster.
 """
 
 from __future__ import annotations

@@ -1,0 +1,715 @@
+"""Exact solvers for exact MDPs: policy iteration, policy evaluation, certificates.
+
+Strategy ("certify instead of search"):
+
+1. Solve in float64 (``catmdp.solve.policy_iteration`` when available, else a small
+   private vectorized policy iteration) to get a candidate policy.
+2. Evaluate the candidate *exactly*: the policy system (I - gamma P_pi) v = r_pi is
+   scaled row-wise to an integer system ``A x = b`` and solved by numeric-symbolic
+   iterative refinement (dyadic lifting): a float64 solve gives ``y ~ A^-1 r``
+   rounded to integers, the residual ``r - A y`` is computed *exactly* in wrapping
+   int64 arithmetic (exact because the true residual is small), scaled by 2^d and
+   fed back.  After K steps ``x = X / 2^(dK)`` up to a tiny known error; rational
+   reconstruction (continued fractions, FLINT integers) recovers ``x = n / delta``,
+   and ``A n == delta b`` is verified exactly in integer arithmetic, so no float
+   step needs to be trusted.  The float solver is SuperLU for small systems and
+   GMRES (well conditioned: cond <= (1 + gamma) / (1 - gamma)) for large ones.
+   Systems whose integers do not fit the int64 fast path go to FLINT's dense
+   Dixon solver (``fmpq_mat.solve(algorithm="dixon")``).
+3. Check the exact Bellman optimality condition at every action with big-integer
+   arithmetic on a common denominator; where it fails, run exact policy-improvement
+   steps and go back to 2.  Terminates with a certified, exactly optimal policy.
+
+Conventions as in ``catmdp.solve``: a state without actions is terminal (value 0,
+policy -1); ties broken by the lowest action index; gamma an exact rational in [0, 1).
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import exact as ex
+from .errors import MDPValidationError, SolverError
+from .mdp import MDP, _take_rows_data
+from .solve import SolveResult
+
+try:  # python-flint: fast big integers (GMP) and dense exact solvers
+    import flint as _flint
+except ImportError:  # pragma: no cover - python-flint is a dependency
+    _flint = None
+
+__all__ = ["certify_optimal", "evaluate_exact", "exact_optimal_actions", "policy_iteration_exact"]
+
+_SPLU_MAX = 3000  # float solver: SuperLU up to this many states, GMRES above
+
+
+# ----------------------------------------------------------------- inputs
+
+
+def _gamma(gamma) -> Fraction:
+    if isinstance(gamma, (float, np.floating)):
+        raise SolverError(f"exact solvers need an exact rational gamma, got float {gamma!r}; "
+                          "pass Fraction(gamma) or a string like '19/20'")
+    try:
+        g = ex.to_fraction(gamma, "gamma")
+    except MDPValidationError as exc:
+        raise SolverError(str(exc)) from exc
+    if not (0 <= g < 1):
+        raise SolverError(f"gamma must satisfy 0 <= gamma < 1, got {g}")
+    return g
+
+
+def _check_exact(M: MDP) -> None:
+    if not isinstance(M, MDP):
+        raise SolverError(f"expected an MDP, got {type(M).__name__}")
+    if not M.is_exact:
+        raise SolverError("exact solvers need an exact MDP; convert with M.to_exact()")
+
+
+def _check_policy(M: MDP, policy) -> np.ndarray:
+    pol = np.asarray(policy)
+    if pol.shape != (M.n_states,) or (pol.size and pol.dtype.kind not in "iu"):
+        raise SolverError(f"policy must be {M.n_states} integer action indices, got "
+                          f"shape {pol.shape} dtype {pol.dtype}")
+    pol = pol.astype(np.int64)
+    has = M.action_counts > 0
+    bad = np.flatnonzero(~has & (pol != -1))
+    if len(bad):
+        raise SolverError(f"{M.state_name(int(bad[0]))} has no actions; its policy entry must be -1")
+    s_act = np.flatnonzero(has)
+    a = pol[s_act]
+    bad = np.flatnonzero((a < 0) | (a >= M.n_actions))
+    if len(bad):
+        s = int(s_act[bad[0]])
+        raise SolverError(f"policy at {M.state_name(s)}: {int(pol[s])} is not an action")
+    bad = np.flatnonzero(M.psi[a] != s_act)
+    if len(bad):
+        s = int(s_act[bad[0]])
+        raise SolverError(f"policy at {M.state_name(s)}: {M.action_name(int(pol[s]))} is not at this state")
+    return pol
+
+
+def _num_den(fracs: np.ndarray):
+    """Numerators and denominators (object arrays of Python ints) of Fractions."""
+    lst = fracs.tolist()
+    num = np.empty(len(lst), dtype=object)
+    den = np.empty(len(lst), dtype=object)
+    num[:] = [f.numerator for f in lst]
+    den[:] = [f.denominator for f in lst]
+    return num, den
+
+
+def _obj(x) -> np.ndarray:
+    """int64 array -> object array of Python ints."""
+    out = np.empty(len(x), dtype=object)
+    out[:] = np.asarray(x).tolist()
+    return out
+
+
+# ---------------------------------------------------------------- fractions
+
+if hasattr(Fraction, "_from_coprime_ints"):  # Python >= 3.12
+    def _frac(n: int, d: int) -> Fraction:
+        return Fraction._from_coprime_ints(n, d)
+else:  # Python 3.11
+    def _frac(n: int, d: int) -> Fraction:
+        return Fraction(n, d, _normalize=False)
+
+
+def _reduced(nums, mults, D: int) -> np.ndarray:
+    """Object array of Fractions nums[i] / (mults[i] D), mults small positive ints.
+
+    Reduction without one big gcd per entry: every prime of gcd(n_i, m_i D) divides
+    m_i or G = gcd(D, prod_i n_i mod D) (one big gcd), so the common factor is peeled
+    off with gcds against the small number gcd(n_i, m_i G).
+    """
+    k = len(nums)
+    out = np.empty(k, dtype=object)
+    if _flint is None or D.bit_length() < 4000 or k < 8:
+        for i, (n, c) in enumerate(zip(nums, mults)):
+            d = c * D
+            g = math.gcd(n, d)
+            out[i] = _frac(n // g, d // g)
+        return out
+    F = _flint.fmpz
+    Df = F(D)
+    prod = F(1)
+    fn = [F(n) for n in nums]
+    for n in fn:
+        prod = (prod * (n % Df)) % Df
+    G = prod.gcd(Df)
+    for i, (n, c) in enumerate(zip(fn, mults)):
+        if n == 0:
+            out[i] = Fraction(0)
+            continue
+        K = G * c
+        w = (n % K).gcd(K)
+        a, b = n, Df * c
+        while w != 1:
+            f = a.gcd(b.gcd(w) if b.bit_length() > w.bit_length() else b)
+            if f == 1:
+                break
+            a, b = a // f, b // f
+        out[i] = _frac(int(a), int(b))
+    return out
+
+
+# ---------------------------------------------------------- policy systems
+
+
+class _System:
+    """The integer system A x = b of one policy on its non-terminal states.
+
+    Row s (action a = pi(s), row denominator d_a, gamma = p/q, R(a) = rho/sigma):
+    q d_a x_s - p sum_s' num(a, s') x_s' = q d_a rho (L / sigma), with L the lcm of
+    the sigma; the values are v = x / L.  ``scale`` holds the row factors q d_a,
+    so A = diag(scale) (I - gamma P_pi).
+    """
+
+    def __init__(self, M: MDP, pol: np.ndarray, g: Fraction):
+        p, q = g.numerator, g.denominator
+        has = M.action_counts > 0
+        self.states = np.flatnonzero(has)
+        m = len(self.states)
+        self.m = m
+        idx = np.full(M.n_states, -1, dtype=np.int64)
+        idx[self.states] = np.arange(m)
+        acts = pol[self.states]
+        take = _take_rows_data(M.T.indptr, acts)
+        cols = idx[M.T.indices[take]]
+        nums = M.T_num[take]
+        rows = np.repeat(np.arange(m, dtype=np.int64), np.diff(M.T.indptr)[acts])
+        keep = cols >= 0
+        den = M.T_den[acts]
+        rho, sigma = _num_den(M.R_exact[acts])
+        L = math.lcm(1, *sigma.tolist()) if m else 1
+        self.L = L
+        b_obj = _obj(den) * q * rho * (L // sigma) if m else np.zeros(0, dtype=object)
+        self.b_obj = b_obj
+        # int64 fast path: every entry and row sum of |A|, and b, well inside int64
+        self.fits = bool(m == 0 or (int(den.max()) * (p + q) < 2**40
+                                    and max(abs(int(v)) for v in b_obj) < 2**61))
+        self.rows, self.cols, self.nums = rows[keep], cols[keep], nums[keep]
+        self.p, self.q, self.den = p, q, den
+        if self.fits:
+            diag = sp.csr_array((q * den, (np.arange(m), np.arange(m))), shape=(m, m))
+            off = sp.csr_array((-p * self.nums, (self.rows, self.cols)), shape=(m, m))
+            A = (diag + off).tocsr()
+            A.sum_duplicates()
+            A.sort_indices()
+            self.A = A.astype(np.int64)
+            self.b = np.asarray(b_obj.tolist(), dtype=np.int64)
+            self.scale = (q * den).astype(np.int64)
+
+    def dense_fmpz(self):
+        """(fmpz_mat A, fmpz_mat b) with arbitrary-size integer entries."""
+        m, p, q = self.m, self.p, self.q
+        A = [[0] * m for _ in range(m)]
+        for i in range(m):
+            A[i][i] = q * int(self.den[i])
+        for r, c, v in zip(self.rows.tolist(), self.cols.tolist(), self.nums.tolist()):
+            A[r][c] -= p * v
+        return _flint.fmpz_mat(A), _flint.fmpz_mat([[int(v)] for v in self.b_obj])
+
+    def check(self, n_obj: np.ndarray, delta: int) -> bool:
+        """Exact check of A n == delta b (Python integers, vectorized over entries)."""
+        m = self.m
+        if m == 0:
+            return True
+        lhs = _obj(self.den) * self.q * n_obj
+        prod = n_obj[self.cols] * (_obj(self.nums) * (-self.p))
+        contrib = np.zeros(m, dtype=object)
+        contrib[:] = 0
+        if len(prod):
+            starts = np.searchsorted(self.rows, np.arange(m))
+            present = np.flatnonzero(np.bincount(self.rows, minlength=m) > 0)
+            contrib[present] = np.add.reduceat(prod, starts[present])
+        return bool(np.all((lhs + contrib) == self.b_obj * delta))
+
+
+class _FloatSolver:
+    """Approximate float64 solves with A = diag(scale) (I - gamma P)."""
+
+    def __init__(self, A: sp.csr_array, scale: np.ndarray):
+        self.inv_scale = 1.0 / scale.astype(np.float64)
+        B = sp.csr_array(sp.diags_array(self.inv_scale) @ A.astype(np.float64))
+        self.B = B
+        self.lu = spla.splu(B.tocsc()) if B.shape[0] <= _SPLU_MAX else None
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        rhs = r * self.inv_scale
+        if self.lu is not None:
+            return self.lu.solve(rhs)
+        x, info = spla.gmres(self.B, rhs, rtol=1e-14, atol=0.0, restart=40, maxiter=20)
+        if info != 0 and self.lu is None:  # GMRES struggled: fall back to a direct solve
+            self.lu = spla.splu(self.B.tocsc())
+            return self.lu.solve(rhs)
+        return x
+
+
+def _ratrecon(T: int, M: int, tol: int):
+    """A rational a/c with |T/2^M - a/c| <= tol/2^M and 4 tol c^2 <= 2^M, or None.
+
+    Such a rational is unique; it is a convergent of T/2^M (continued fractions,
+    GMP integers).  Returns (a, c) with c > 0.
+    """
+    F = _flint.fmpz if _flint is not None else int
+    Tf, twoM = F(T), F(1) << M
+    num, den = Tf, twoM
+    tol_f = F(tol)
+    cmax_bits = (M - tol.bit_length() - 2) // 2 + 1
+    need = M - tol.bit_length() - 2
+    p0, p1, q0, q1 = F(0), F(1), F(1), F(0)
+
+    def close(pp, qq):
+        return abs(Tf * qq - pp * twoM) <= tol_f * qq and 4 * tol_f * qq * qq <= twoM
+
+    while den != 0:
+        a, rem = divmod(num, den)
+        p0, p1 = p1, a * p1 + p0
+        q0, q1 = q1, a * q1 + q0
+        num, den = den, rem
+        b0 = q0.bit_length()
+        if b0 > cmax_bits:
+            return None
+        # |T/2^M - p0/q0| > 1 / (2 q0 q1): p0/q0 can be close only once q0 q1 >~ 2^M / tol
+        if b0 and b0 + q1.bit_length() + 2 >= need and close(p0, q0):
+            return int(p0), int(q0)
+    if q1.bit_length() <= cmax_bits and close(p1, q1):
+        return int(p1), int(q1)
+    return None
+
+
+def _reconstruct(X: list, M: int, E: int, sysm: _System):
+    """Common-denominator reconstruction of x ~ X / 2^M (error <= E / 2^M), verified."""
+    F = _flint.fmpz if _flint is not None else int
+    delta = F(1)
+    nums = [None] * len(X)
+    half = F(1) << (M - 1) if M > 0 else F(0)
+    twoM = F(1) << M
+    factors = []
+    for i, xi in enumerate(X):
+        T = delta * F(xi)
+        ni = (T + half) >> M if M > 0 else T
+        if abs(T - ni * twoM) <= delta * E:
+            nums[i] = ni
+            continue
+        rr = _ratrecon(int(T), M, int(delta) * E)
+        if rr is None:
+            return None
+        a, c = rr
+        delta = delta * c
+        factors.append((i, c))
+        nums[i] = F(a)
+        # earlier entries: multiply by c (done lazily below)
+    # apply the lazily recorded denominator factors to earlier entries
+    if factors:
+        mult = F(1)
+        fi = len(factors) - 1
+        for i in range(len(X) - 1, -1, -1):
+            nums[i] = nums[i] * mult
+            while fi >= 0 and factors[fi][0] == i:
+                mult = mult * factors[fi][1]
+                fi -= 1
+    n_obj = np.empty(len(X), dtype=object)
+    n_obj[:] = [int(v) for v in nums]
+    d = int(delta)
+    if not sysm.check(n_obj, d):
+        return None
+    return n_obj, d
+
+
+def _hadamard_bits(A: sp.csr_array) -> float:
+    sq = np.asarray(A.multiply(A).sum(axis=1)).ravel().astype(np.float64)
+    return float(0.5 * np.log2(sq).sum()) + 1.0
+
+
+def _dyadic_solve(sysm: _System, stats: dict):
+    """Exact A x = b by iterative refinement with exact int64 residuals (see module doc).
+
+    Returns (n, delta): x = n / delta with n an object array of Python ints.
+    """
+    A, b, m = sysm.A, sysm.b, sysm.m
+    anorm = int(np.max(np.bincount(np.repeat(np.arange(m), np.diff(A.indptr)),
+                                   weights=np.abs(A.data).astype(np.float64), minlength=m)))
+    d = min(32, 8 * ((62 - anorm.bit_length() - 4) // 8))
+    if d < 8:
+        return None
+    limit = 1 << (62 - d)
+    Au = A.astype(np.uint64)
+    Af = A.astype(np.float64)
+    fs = _FloatSolver(A, sysm.scale)
+    # ||A^-1||_inf <= 1 / ((1 - gamma) min(q d_a)) = 1 / ((q - p) min d_a)
+    inv_den = (sysm.q - sysm.p) * int(sysm.den.min())
+    H = _hadamard_bits(Af)
+    mask = np.int64((1 << d) - 1)
+    nbytes = d // 8
+    cap = 1024
+    dig = np.zeros((cap, m), dtype=np.uint32)
+    top = np.zeros(m, dtype=np.int64)
+    P = 0
+    cur = np.zeros(m, dtype=np.int64)
+    r = b.copy()
+    next_try = 256
+    solves = 0
+    tries = 0
+    last_max = None
+    stalls = 0
+    while True:
+        x = fs.solve(r.astype(np.float64))
+        solves += 1
+        if not np.all(np.abs(x) < 2.0**62):
+            return None
+        y = np.rint(x).astype(np.int64)
+        Ay = (Au @ y.view(np.uint64)).view(np.int64)
+        e = (r.view(np.uint64) - Ay.view(np.uint64)).view(np.int64)  # exact: wraps mod 2^64
+        ef = r.astype(np.float64) - Af @ y.astype(np.float64)
+        if np.max(np.abs(e.astype(np.float64) - ef), initial=0.0) > 2.0**40:
+            return None  # the true residual left int64: give up the fast path
+        cur += y
+        emax = int(np.max(np.abs(e), initial=0))
+        if emax < limit:
+            # finalize digit P = cur (carry-normalized into base 2^d)
+            if P == cap:
+                cap *= 2
+                dig2 = np.zeros((cap, m), dtype=np.uint32)
+                dig2[:P] = dig[:P]
+                dig = dig2
+            dig[P] = (cur & mask).astype(np.uint32)
+            c = cur >> d
+            k = P - 1
+            nz = np.flatnonzero(c)
+            while len(nz) and k >= 0:
+                t = dig[k, nz].astype(np.int64) + c[nz]
+                dig[k, nz] = (t & mask).astype(np.uint32)
+                c[nz] = t >> d
+                nz = nz[c[nz] != 0]
+                k -= 1
+            if len(nz):
+                top[nz] += c[nz]
+            P += 1
+            cur[:] = 0
+            r = e << d
+            stalls = 0
+        else:
+            if last_max is not None and emax >= last_max:
+                stalls += 1
+                if stalls > 3:
+                    return None
+            r = e
+        last_max = emax
+        done = emax == 0
+        Mbits = d * (P - 1)
+        rmax = int(np.max(np.abs(r), initial=0))
+        E = (rmax >> d) // inv_den + 2  # |A^-1 r| / 2^d, rounded up
+        guaranteed = Mbits >= 2 * H + E.bit_length() + 8
+        if P >= 1 and (done or Mbits >= next_try or guaranteed):
+            tries += 1
+            X = _assemble(dig, top, P, d, nbytes)
+            res = _reconstruct(X, Mbits, E, sysm)
+            if res is not None:
+                stats.update(lift_solves=solves, lift_bits=Mbits, reconstruct_tries=tries, digit_bits=d)
+                return res
+            if guaranteed:
+                raise SolverError("internal: rational reconstruction failed within the Hadamard bound")
+            next_try = Mbits * 2 if Mbits * 2 < H else Mbits + max(256, int(H / 8))
+
+
+def _assemble(dig, top, P, d, nbytes) -> list:
+    """Python ints X_i = top_i 2^(dP) + sum_k dig[k, i] 2^(d (P-1-k))."""
+    block = np.ascontiguousarray(dig[P - 1 :: -1].T) if P else np.zeros((len(top), 0), np.uint32)
+    if nbytes == 4:
+        raw = block
+    else:
+        raw = block.view(np.uint8).reshape(block.shape[0], P, 4)[:, :, :nbytes]
+    out = []
+    shift = d * P
+    tl = top.tolist()
+    for i in range(block.shape[0]):
+        v = int.from_bytes(raw[i].tobytes(), "little")
+        if tl[i]:
+            v += tl[i] << shift
+        out.append(v)
+    return out
+
+
+def _flint_solve(sysm: _System):
+    A, b = sysm.dense_fmpz()
+    X = _flint.fmpq_mat(A).solve(_flint.fmpq_mat(b), algorithm="dixon")
+    vals = [X[i, 0] for i in range(sysm.m)]
+    delta = _flint.fmpz(1)
+    for v in vals:
+        delta = delta.lcm(v.q)
+    n_obj = np.empty(sysm.m, dtype=object)
+    n_obj[:] = [int(v.p * (delta // v.q)) for v in vals]
+    return n_obj, int(delta)
+
+
+def _solve_system(sysm: _System, stats: dict):
+    """Exact solution of one policy system: (n, D) with x / L = n / D."""
+    res = None
+    if sysm.m == 0:
+        return np.zeros(0, dtype=object), 1
+    if sysm.fits:
+        res = _dyadic_solve(sysm, stats)
+    if res is None:
+        stats["fallback"] = "flint-dixon"
+        res = _flint_solve(sysm)
+        if not sysm.check(*res):  # pragma: no cover - FLINT is exact
+            raise SolverError("internal: exact solve failed verification")
+    n_sys, delta = res
+    return n_sys, delta * sysm.L
+
+
+def _policy_values(M: MDP, pol: np.ndarray, g: Fraction, stats: dict):
+    """Exact values of a policy on all states as (n over common denominator D)."""
+    sysm = _System(M, pol, g)
+    n_sys, D = _solve_system(sysm, stats)
+    n_all = np.empty(M.n_states, dtype=object)
+    n_all[:] = 0
+    n_all[sysm.states] = n_sys
+    return n_all, D
+
+
+# ------------------------------------------------------------ Bellman checks
+
+
+def _bellman(M: MDP, n_all: np.ndarray, D: int, g: Fraction):
+    """For every action: numerator/denominator of Q(a) and G(a) with sign(G) = sign(Q(a) - v(psi a)).
+
+    Values v = n_all / D.  Q(a) = (rho q d D + sigma p S) / (sigma q d D), S = sum num v*D.
+    """
+    p, q = g.numerator, g.denominator
+    T = M.T
+    nA = M.n_actions
+    S = np.empty(nA, dtype=object)
+    S[:] = 0
+    if T.nnz:
+        prod = n_all[T.indices] * _obj(M.T_num)
+        ne = np.flatnonzero(np.diff(T.indptr) > 0)
+        S[ne] = np.add.reduceat(prod, T.indptr[ne])
+    rho, sigma = _num_den(M.R_exact)
+    qdD = _obj(M.T_den) * (q * D)
+    numQ = rho * qdD + sigma * p * S
+    denQ = sigma * qdD
+    G = numQ - sigma * _obj(M.T_den) * q * n_all[M.psi]
+    return numQ, denQ, G
+
+
+def _state_masks(M: MDP, G: np.ndarray):
+    """(above, tie) per action: Q(a) > v(s), Q(a) == v(s)."""
+    above = np.asarray(G > 0, dtype=bool) if len(G) else np.zeros(0, bool)
+    tie = np.asarray(G == 0, dtype=bool) if len(G) else np.zeros(0, bool)
+    return above, tie
+
+
+def _seg_any(M: MDP, mask: np.ndarray) -> np.ndarray:
+    return np.bincount(M.psi[mask], minlength=M.n_states) > 0
+
+
+def _first_true(M: MDP, mask: np.ndarray) -> np.ndarray:
+    """Per state, the lowest action index where mask holds, else -1."""
+    big = np.iinfo(np.int64).max
+    cand = np.where(mask, np.arange(M.n_actions), big)
+    out = np.full(M.n_states, big, dtype=np.int64)
+    np.minimum.at(out, M.psi, cand)
+    out[out == big] = -1
+    return out
+
+
+# ------------------------------------------------------------------ public
+
+
+def evaluate_exact(M: MDP, policy, gamma) -> SolveResult:
+    """Exact value of a deterministic policy: the solution of (I - gamma P_pi) v = r_pi.
+
+    ``values`` and ``Q`` are object arrays of ``Fraction``; ``Q(a) = R(a) + gamma T(a) v``.
+    """
+    _check_exact(M)
+    g = _gamma(gamma)
+    pol = _check_policy(M, policy)
+    stats: dict = {}
+    n_all, D = _policy_values(M, pol, g, stats)
+    numQ, denQ, G = _bellman(M, n_all, D, g)
+    values = _reduced(n_all.tolist(), [1] * M.n_states, D)
+    Q = _q_fractions(M, values, numQ, G, D, g)
+    return SolveResult(values, Q, pol, 1, 0.0, 0.0, "exact evaluation", exact=True)
+
+
+def _q_fractions(M, values, numQ, G, D, g):
+    Q = np.empty(M.n_actions, dtype=object)
+    tie = np.flatnonzero(np.asarray(G == 0, dtype=bool)) if M.n_actions else np.zeros(0, np.int64)
+    Q[tie] = values[M.psi[tie]]
+    rest = np.setdiff1d(np.arange(M.n_actions), tie)
+    if len(rest):
+        _, sigma = _num_den(M.R_exact[rest])
+        mults = (sigma * _obj(M.T_den[rest]) * g.denominator).tolist()
+        Q[rest] = _reduced(numQ[rest].tolist(), mults, D)
+    return Q
+
+
+def _common_denominator(values: np.ndarray):
+    """(n, D) with values == n / D, D the lcm of the denominators."""
+    D = 1
+    F = _flint.fmpz if _flint is not None else int
+    Df = F(1)
+    fr = [ex.to_fraction(v, f"value of state {i}") for i, v in enumerate(values)]
+    for f in fr:
+        den = f.denominator
+        if den != 1 and Df % den != 0:
+            Df = Df.lcm(F(den)) if _flint is not None else math.lcm(Df, den)
+    D = int(Df)
+    n = np.empty(len(fr), dtype=object)
+    n[:] = [f.numerator * (D // f.denominator) for f in fr]
+    return n, D
+
+
+def certify_optimal(M: MDP, values, gamma):
+    """Exact Bellman optimality check: v(s) == max_{a at s} R(a) + gamma sum T(a)(s') v(s').
+
+    Terminal states must have value 0.  Returns (ok, offending states as int64 array).
+    """
+    _check_exact(M)
+    g = _gamma(gamma)
+    vals = np.asarray(values, dtype=object)
+    if vals.shape != (M.n_states,):
+        raise SolverError(f"values must have one entry per state ({M.n_states}), got shape {vals.shape}")
+    n_all, D = _common_denominator(vals)
+    _, _, G = _bellman(M, n_all, D, g)
+    above, tie = _state_masks(M, G)
+    has = M.action_counts > 0
+    bad = _seg_any(M, above) | (has & ~_seg_any(M, tie))
+    bad |= ~has & np.asarray(n_all != 0, dtype=bool)
+    off = np.flatnonzero(bad)
+    return len(off) == 0, off
+
+
+def exact_optimal_actions(M: MDP, Q) -> np.ndarray:
+    """Boolean mask over actions: Q(a) attains the exact maximum of Q over the actions at psi(a)."""
+    Qo = np.asarray(Q, dtype=object)
+    if Qo.shape != (M.n_actions,):
+        raise SolverError(f"Q must have one entry per action ({M.n_actions}), got shape {Qo.shape}")
+    fr = [ex.to_fraction(v, f"Q of action {a}") for a, v in enumerate(Qo.tolist())]
+    Qf = np.array([float(v) for v in fr], dtype=np.float64)
+    fmax = np.full(M.n_states, -np.inf)
+    np.maximum.at(fmax, M.psi, Qf)
+    # float prefilter: float(Fraction) is correctly rounded, so only near-ties need exact work
+    cand = Qf >= fmax[M.psi] - 1e-9 * (1.0 + np.abs(fmax[M.psi]))
+    mask = np.zeros(M.n_actions, dtype=bool)
+    best: dict = {}
+    for a in np.flatnonzero(cand).tolist():
+        s = int(M.psi[a])
+        if s not in best or fr[a] > best[s]:
+            best[s] = fr[a]
+    for a in np.flatnonzero(cand).tolist():
+        mask[a] = fr[a] == best[int(M.psi[a])]
+    return mask
+
+
+def _float_candidate(M: MDP, g: Fraction) -> np.ndarray:
+    """Candidate policy from a float solve: ``catmdp.solve.policy_iteration`` on small
+    MDPs; above ``_SPLU_MAX`` states the private GMRES-based policy iteration (measured:
+    0.25 s at 10,000 states where ``solve.policy_iteration`` had not finished in 4 min)."""
+    if M.n_states > _SPLU_MAX:
+        return _float_policy_iteration(M, float(g))
+    try:
+        from .solve import policy_iteration as _pi
+    except ImportError:
+        _pi = None
+    if _pi is not None:
+        try:
+            res = _pi(M.to_float(), float(g))
+            pol = np.asarray(res.policy, dtype=np.int64)
+            if pol.shape == (M.n_states,):
+                return pol
+        except Exception:  # noqa: BLE001 - any float-side problem: use the private solver
+            pass
+    return _float_policy_iteration(M, float(g))
+
+
+def _float_policy_iteration(M: MDP, gamma: float, max_iter: int = 200) -> np.ndarray:
+    """Minimal vectorized float policy iteration (candidate generation only)."""
+    n = M.n_states
+    has = M.action_counts > 0
+    Qmax = np.full(n, -np.inf)
+    np.maximum.at(Qmax, M.psi, M.R)
+    pol = _first_true(M, M.R >= Qmax[M.psi])
+    states = np.flatnonzero(has)
+    v = np.zeros(n)
+    for _ in range(max_iter):
+        acts = pol[states]
+        P = M.T[acts][:, states] if len(states) else sp.csr_array((0, 0))
+        A = sp.csr_array(sp.eye_array(len(states)) - gamma * P)
+        if len(states) <= _SPLU_MAX:
+            vs = spla.splu(A.tocsc()).solve(M.R[acts]) if len(states) else np.zeros(0)
+        else:
+            vs, _ = spla.gmres(A, M.R[acts], x0=v[states], rtol=1e-13, atol=0.0, restart=40, maxiter=50)
+        v = np.zeros(n)
+        v[states] = vs
+        Q = M.R + gamma * (M.T @ v)
+        best = np.full(n, -np.inf)
+        np.maximum.at(best, M.psi, Q)
+        tol = 1e-12 * (1.0 + np.abs(best))
+        cur_q = np.full(n, -np.inf)
+        cur_q[states] = Q[acts]
+        improve = has & (best > cur_q + tol)
+        if not improve.any():
+            break
+        newpol = _first_true(M, Q >= best[M.psi] - tol[M.psi])
+        pol = np.where(improve, newpol, pol)
+    return pol
+
+
+def policy_iteration_exact(M: MDP, gamma, warm_start=None) -> SolveResult:
+    """Exactly optimal values, Q and policy (lowest action index among exact ties).
+
+    ``warm_start``: an initial policy (skips the float solve).  The result is
+    certified: values satisfy the exact Bellman optimality equation.
+    """
+    _check_exact(M)
+    g = _gamma(gamma)
+    if warm_start is None:
+        pol = _float_candidate(M, g)
+    else:
+        ws = np.asarray(warm_start)
+        if ws.dtype.kind in "fO":  # state values (floats or Fractions): start from their greedy policy
+            v = np.array([float(x) for x in ws.ravel()], dtype=np.float64)
+            if v.shape != (M.n_states,):
+                raise SolverError(f"warm start must have one entry per state ({M.n_states})")
+            Qf = M.R + float(g) * (M.T @ v)
+            best = np.full(M.n_states, -np.inf)
+            np.maximum.at(best, M.psi, Qf)
+            pol = _first_true(M, Qf >= best[M.psi])
+        else:
+            pol = ws
+    pol = _check_policy(M, pol)
+    it = 0
+    stats: dict = {}
+    while True:
+        it += 1
+        n_all, D = _policy_values(M, pol, g, stats)
+        numQ, denQ, G = _bellman(M, n_all, D, g)
+        above, tie = _state_masks(M, G)
+        off = np.flatnonzero(_seg_any(M, above))
+        if len(off) == 0:
+            break
+        # exact improvement at offending states: argmax of Q, lowest index among ties.
+        # Q(a) - v(s) = G(a) / denQ(a); compare these gaps exactly per state.
+        newpol = pol.copy()
+        for s in off.tolist():
+            best_a = -1
+            for a in M.actions_at(s).tolist():
+                if best_a < 0 or G[a] * denQ[best_a] > G[best_a] * denQ[a]:
+                    best_a = a
+            newpol[s] = best_a
+        pol = newpol
+    values = _reduced(n_all.tolist(), [1] * M.n_states, D)
+    Q = _q_fractions(M, values, numQ, G, D, g)
+    final = _first_true(M, tie)
+    method = "exact policy iteration (float candidate, exact certificate)"
+    return SolveResult(values, Q, final, it, 0.0, 0.0, method, exact=True, backups=it * M.n_actions)
