@@ -9,7 +9,8 @@ from .colimit import Colimit, colimit, coequalizer, coproduct, disjoint_union, p
 from .mdp import ATOL, MDP, empty_mdp, point_mdp
 from .morphism import Morphism, identity, initial, terminal
 from .subprocess import closed_actions, factor, inclusion, puncture, subprocess
-from .solve import SolveResult, evaluate, policy_iteration, solve, value_iteration
+from . import solve
+from .solve import SolveResult, evaluate, policy_iteration, value_iteration
 from .theorem3 import Theorem3Report, check_theorem3, stitched_policy
 from .zigzag import ZigZag, zigzag
 
