@@ -4,13 +4,14 @@ After Bakirtzis et al., "Reduce, Reuse, Recycle: Categories for Compositional
 Reinforcement Learning".  See ``docs/`` for the tutorial and the errata.
 """
 
-from . import errors, exact
-from .colimit import Colimit, colimit, coequalizer, coproduct, disjoint_union, pushout
+from . import errors, exact, solve
+from .colimit import Colimit, coequalizer, colimit, coproduct, disjoint_union, pushout
 from .mdp import ATOL, MDP, empty_mdp, point_mdp
 from .morphism import Morphism, identity, initial, terminal
-from .subprocess import closed_actions, factor, inclusion, puncture, subprocess
-from . import solve
+from .reduce import lift_policy, minimize, quotient, quotient_factor
+from .reuse import ReuseResult, recycle, reuse, transport_policy
 from .solve import SolveResult, evaluate, policy_iteration, value_iteration
+from .subprocess import closed_actions, factor, inclusion, puncture, subprocess
 from .theorem3 import Theorem3Report, check_theorem3, stitched_policy
 from .zigzag import ZigZag, zigzag
 
@@ -20,4 +21,6 @@ __all__ = [
     "initial", "point_mdp", "puncture", "pushout", "subprocess", "terminal", "zigzag",
     "SolveResult", "evaluate", "policy_iteration", "solve", "value_iteration",
     "Theorem3Report", "check_theorem3", "stitched_policy",
+    "lift_policy", "minimize", "quotient", "quotient_factor",
+    "ReuseResult", "recycle", "reuse", "transport_policy",
 ]
