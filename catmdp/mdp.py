@@ -70,6 +70,17 @@ class MDP:
     def __post_init__(self):
         _validate(self)
 
+    @classmethod
+    def trusted(cls, *fields) -> MDP:
+        """Construct without validation, for data that catmdp built from valid MDPs (the
+        apex of a colimit, a restriction): saves an O(nnz) pass on large models."""
+        obj = object.__new__(cls)
+        for name, value in zip(cls.__dataclass_fields__, fields):
+            object.__setattr__(obj, name, value)
+        for name in list(cls.__dataclass_fields__)[len(fields):]:
+            object.__setattr__(obj, name, None)
+        return obj
+
     # ----------------------------------------------------------------- basics
     @property
     def n_actions(self) -> int:
@@ -321,8 +332,13 @@ def _as_csr(T, shape, dtype=np.float64) -> sp.csr_array:
 
 
 def _take_rows_data(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Indices into the data array of the given rows, concatenated in order (vectorized)."""
-    starts, lens = indptr[rows], np.diff(indptr)[rows]
+    """Selector (boolean mask or index array) of the data of the given rows, in order."""
+    lens = np.diff(indptr)
+    if len(rows) > 1 and np.all(rows[1:] > rows[:-1]):
+        mask = np.zeros(len(lens), dtype=bool)
+        mask[rows] = True
+        return np.repeat(mask, lens)
+    starts, lens = indptr[rows], lens[rows]
     if lens.sum() == 0:
         return np.zeros(0, dtype=np.int64)
     offs = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens)
@@ -339,15 +355,16 @@ def _exact_rewards(R, n_actions) -> np.ndarray:
     return out
 
 
-def _exact_mdp(n_states, psi, indptr, indices, num, den, R_exact, sl, al) -> MDP:
+def _exact_mdp(n_states, psi, indptr, indices, num, den, R_exact, sl, al, trusted=False) -> MDP:
     n_actions = len(psi)
     if np.any(den >= ex.INT_LIMIT):
         raise MDPValidationError("row denominators must be < 2^62")
     T = sp.csr_array((num / np.repeat(den, np.diff(indptr)), indices, indptr),
                      shape=(n_actions, n_states))
     R = ex.fractions_to_float(R_exact)
-    return MDP(n_states, psi, T, R, sl, al, np.asarray(num, dtype=np.int64),
-               np.asarray(den, dtype=np.int64), R_exact)
+    make = MDP.trusted if trusted else MDP
+    return make(n_states, psi, T, R, sl, al, np.asarray(num, dtype=np.int64),
+                np.asarray(den, dtype=np.int64), R_exact)
 
 
 def _validate(m: MDP) -> None:
@@ -415,29 +432,49 @@ def m_action(m: MDP, a: int) -> str:
     return f"action {a}{lab}"
 
 
+def _rows_strictly_increasing(cols: np.ndarray, indptr: np.ndarray) -> bool:
+    """True when the columns of every CSR row are strictly increasing (canonical)."""
+    if len(cols) < 2:
+        return True
+    inc = cols[1:] > cols[:-1]
+    starts = indptr[1:-1]
+    inc[starts[(starts > 0) & (starts < len(cols))] - 1] = True
+    return bool(inc.all())
+
+
 def pushforward(m: MDP, f: np.ndarray, n_target: int, actions: np.ndarray | None = None):
     """f_* T(a) for the given actions (all by default), as a canonical CSR.
 
     Float MDPs: a float csr_array.  Exact MDPs: (csr_array of int64 numerators, int64
     row denominators), canonical, so equal distributions have equal representations.
-    Cost O(nnz).
+    Cost O(nnz): rows on which f is increasing are relabelled in place; otherwise each
+    row is sorted and its duplicates summed (scipy's C kernels, no Python loop).  The
+    result may share its data array with ``m``: treat it as read-only.
     """
-    T = m.T if actions is None else m.T[actions]
-    cols = np.asarray(f, dtype=np.int64)[T.indices]
-    rows = _row_ids(T.indptr)
-    shape = (T.shape[0], n_target)
-    if m.is_exact:
-        num = m.T_num if actions is None else m.T_num[_take_rows_data(m.T.indptr, actions)]
-        den = m.T_den if actions is None else m.T_den[actions]
-        P = sp.csr_array(sp.coo_array((num, (rows, cols)), shape=shape))
-        P.sum_duplicates()
-        P.sort_indices()
-        n, d = ex.canonical_rows(P.indptr, P.data, den)
-        return sp.csr_array((n, P.indices, P.indptr), shape=shape), d
-    P = sp.csr_array(sp.coo_array((T.data, (rows, cols)), shape=shape))
-    P.sum_duplicates()
-    P.sort_indices()
-    return P
+    T = m.T
+    data = m.T_num if m.is_exact else T.data
+    den = m.T_den
+    indptr, indices = T.indptr, T.indices
+    if actions is not None:
+        actions = np.asarray(actions, dtype=np.int64)
+        sel = _take_rows_data(T.indptr, actions)
+        indptr = np.zeros(len(actions) + 1, dtype=np.int64)
+        np.cumsum(np.diff(T.indptr)[actions], out=indptr[1:])
+        indices, data = indices[sel], data[sel]
+        den = None if den is None else den[actions]
+    # int32 column indices where they fit, as scipy itself uses: 12 instead of 16 bytes per entry
+    idx_type = np.int32 if n_target < 2**31 - 1 and len(indices) < 2**31 - 1 else np.int64
+    cols = np.asarray(f).astype(idx_type, copy=False)[indices]
+    shape = (len(indptr) - 1, n_target)
+    if not _rows_strictly_increasing(cols, indptr):
+        # copies: sum_duplicates sorts in place, and must never touch the MDP's own arrays
+        P = sp.csr_array((data.copy() if actions is None else data, cols, indptr.copy()), shape=shape)
+        P.sum_duplicates()  # sorts each row and merges equal columns
+        indptr, cols, data = P.indptr, P.indices, P.data
+        if m.is_exact:
+            data, den = ex.canonical_rows(indptr, data, den)
+    P = sp.csr_array((data, cols, indptr), shape=shape)
+    return (P, den) if m.is_exact else P
 
 
 def empty_mdp() -> MDP:
