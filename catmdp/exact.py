@@ -57,10 +57,6 @@ def is_exact_scalar(x) -> bool:
     return isinstance(x, (int, Fraction, Rational, str, np.integer)) or type(x).__name__ == "fmpq"
 
 
-def _row_ids(indptr: np.ndarray) -> np.ndarray:
-    return np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
-
-
 def canonical_rows(indptr: np.ndarray, num: np.ndarray, den: np.ndarray):
     """Divide each row's numerators and denominator by their common gcd (vectorized)."""
     num = np.asarray(num, dtype=np.int64)
