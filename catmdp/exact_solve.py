@@ -45,7 +45,14 @@ except ImportError:  # pragma: no cover - python-flint is a dependency
 
 __all__ = ["certify_optimal", "evaluate_exact", "exact_optimal_actions", "policy_iteration_exact"]
 
-_SPLU_MAX = 3000  # float solver: SuperLU up to this many states, GMRES above
+_SPLU_MAX = 500  # lifting: SuperLU up to this many states, deflated Neumann / GMRES above
+_PROBE_MARGIN = 64  # extra bits demanded of the first entry before a full reconstruction
+_SMALL_CANDIDATE = 500  # float candidate: catmdp.solve.policy_iteration up to this size
+
+try:  # the C++ kernel behind csr_array @ vector, without the per-call dispatch overhead
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - private scipy API
+    _csr_matvec = None
 
 
 # ----------------------------------------------------------------- inputs
@@ -195,6 +202,10 @@ class _System:
         self.fits = bool(m == 0 or (int(den.max()) * (p + q) < 2**40
                                     and max(abs(int(v)) for v in b_obj) < 2**61))
         self.rows, self.cols, self.nums = rows[keep], cols[keep], nums[keep]
+        # P_pi stochastic on these states (no mass to terminal states, full rows)
+        rsum = np.zeros(m, dtype=np.int64)
+        np.add.at(rsum, self.rows, self.nums)
+        self.stochastic = bool(np.all(keep) and np.array_equal(rsum, den))
         self.p, self.q, self.den = p, q, den
         if self.fits:
             diag = sp.csr_array((q * den, (np.arange(m), np.arange(m))), shape=(m, m))
@@ -233,60 +244,193 @@ class _System:
 
 
 class _FloatSolver:
-    """Approximate float64 solves with A = diag(scale) (I - gamma P)."""
+    """Approximate float64 solves with A = diag(scale) (I - gamma P).
 
-    def __init__(self, A: sp.csr_array, scale: np.ndarray):
+    Small systems: one SuperLU factorization reused for every solve.  Large systems
+    whose P is stochastic: a Perron-deflated Neumann iteration (below), with GMRES /
+    SuperLU as a fallback when it does not converge fast enough.
+    """
+
+    def __init__(self, A: sp.csr_array, scale: np.ndarray, gamma: float, stochastic: bool):
         self.inv_scale = 1.0 / scale.astype(np.float64)
         B = sp.csr_array(sp.diags_array(self.inv_scale) @ A.astype(np.float64))
         self.B = B
-        self.lu = spla.splu(B.tocsc()) if B.shape[0] <= _SPLU_MAX else None
+        m = B.shape[0]
+        self.lu = None
+        self.neumann = None
+        if m <= _SPLU_MAX:
+            self.lu = spla.splu(B.tocsc())
+        elif stochastic and 0 < gamma:
+            self.neumann = _Neumann.build(B, gamma)
+        self.stats = {"neumann_iterations": 0, "neumann_fallbacks": 0}
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         rhs = r * self.inv_scale
         if self.lu is not None:
             return self.lu.solve(rhs)
+        if self.neumann is not None:
+            x, its = self.neumann.solve(rhs)
+            self.stats["neumann_iterations"] += its
+            if x is not None:
+                return x
+            self.stats["neumann_fallbacks"] += 1
+            if self.stats["neumann_fallbacks"] > 3:  # it does not suit this system
+                self.neumann = None
         x, info = spla.gmres(self.B, rhs, rtol=1e-14, atol=0.0, restart=40, maxiter=20)
-        if info != 0 and self.lu is None:  # GMRES struggled: fall back to a direct solve
+        if info != 0:  # GMRES struggled: fall back to a direct solve
             self.lu = spla.splu(self.B.tocsc())
             return self.lu.solve(rhs)
         return x
 
 
-def _ratrecon(T: int, M: int, tol: int):
-    """A rational a/c with |T/2^M - a/c| <= tol/2^M and 4 tol c^2 <= 2^M, or None.
+class _Neumann:
+    """(I - gamma P) x = c for a stochastic P by a Perron-deflated Neumann iteration.
+
+    rho = c - (I - gamma P) x;  x <- x + rho + gamma / (1 - gamma) (pi . rho) 1, with pi
+    the stationary distribution of P (pi P = pi, P 1 = 1).  The error maps to
+    gamma (P - 1 pi) e, so it contracts at rate gamma |lambda_2(P)| instead of gamma
+    (measured |lambda_2| ~ 0.48 on the benchmark's random MDPs: ~1.1 bits per sparse
+    matvec).  The fixed point is exact whatever the accuracy of pi (the correction is
+    a multiple of the residual), and every solve is only a candidate for the exact
+    residual check, so a poor pi can only cost speed; a solve that stalls returns None.
+    """
+
+    def __init__(self, P, gamma, pi, rate):
+        self.P, self.gamma, self.pi, self.rate = P, gamma, pi, rate
+        self.k = gamma / (1.0 - gamma)
+        self.gP = sp.csr_array(P * gamma)
+        self.gP.sort_indices()
+        self._buf = np.zeros(P.shape[0])
+
+    def _gPx(self, x):
+        """gamma P x (the buffer is reused: consume the result before the next call)."""
+        gP = self.gP
+        if _csr_matvec is None or gP.indices.dtype != gP.indptr.dtype:
+            return gP @ x
+        y = self._buf
+        y[:] = 0.0
+        _csr_matvec(gP.shape[0], gP.shape[1], gP.indptr, gP.indices, gP.data, x, y)
+        return y
+
+    @classmethod
+    def build(cls, B, gamma: float):
+        m = B.shape[0]
+        P = sp.csr_array((sp.eye_array(m, format="csr") - B) * (1.0 / gamma))
+        P.eliminate_zeros()
+        PT = sp.csr_array(P.T)
+        pi = np.full(m, 1.0 / m)
+        prev = None
+        for _ in range(400):  # power iteration for pi (rate |lambda_2|)
+            nxt = PT @ pi
+            nxt /= nxt.sum()
+            delta = float(np.abs(nxt - pi).sum())
+            pi = nxt
+            if delta < 1e-15:
+                break
+            if prev is not None and delta > 0.999 * prev and delta > 1e-9:
+                return None  # not converging: periodic or several recurrent classes
+            prev = delta
+        if float(np.abs(PT @ pi - pi).sum()) > 1e-12:
+            return None
+        return cls(P, gamma, pi, None)
+
+    def solve(self, c: np.ndarray, max_iter: int = 200):
+        g, pi, k = self.gamma, self.pi, self.k
+        cmax = float(np.abs(c).max(initial=0.0))
+        x = c + k * float(pi @ c)
+        # stop when the float residual is below the rounding error of the integer
+        # candidate (|A| row sums ~ (1 + gamma) scale), or at float precision
+        tol = max(0.25, cmax * 2.0**-44 / (1.0 - g))
+        last = np.inf
+        for it in range(1, max_iter + 1):
+            rho = self._gPx(x) + c
+            rho -= x
+            rmax = max(float(rho.max(initial=0.0)), -float(rho.min(initial=0.0)))
+            if rmax <= tol:
+                return x, it
+            if it > 8 and rmax > 0.9 * last:
+                return None, it
+            last = rmax
+            x += rho
+            x += k * float(pi @ rho)
+        return None, max_iter
+
+
+def _ratrecon(T: int, M: int, tol: int, state: dict | None = None, margin: int = 0):
+    """A rational a/c with |T/2^M - a/c| <= tol/2^M and 4 tol c^2 2^margin <= 2^M, or None.
 
     Such a rational is unique; it is a convergent of T/2^M (continued fractions,
     GMP integers).  Returns (a, c) with c > 0.
+
+    ``state`` (a dict, empty at first) makes successive calls on ever better
+    approximations of the same number incremental: the call records the prefix of
+    partial quotients shared by *every* number within 2 tol / 2^M of T / 2^M (so by
+    the unknown limit and by all later, more accurate approximations) and the next
+    call resumes the Euclidean algorithm there.  Remainder identity: with convergents
+    p_j / q_j, r_j = (-1)^j (q_j T - p_j 2^M); the quotients through j-1 are the same
+    for all T' with |T' - T| <= w as soon as r_j >= q_j w (r_j decreases, q_j grows).
+    A convergent of the shared prefix is at least w / 2^M from T / 2^M, so it is not
+    the answer: skipping it loses nothing.
+
+    ``margin`` > 0 demands margin extra bits: with margin = 0 a random real has such a
+    convergent with probability ~10% (a partial quotient >~ 4 where q ~ 2^(M/2)), with
+    margin = 64 only if a partial quotient is >~ 2^64.
     """
     F = _flint.fmpz if _flint is not None else int
     Tf, twoM = F(T), F(1) << M
-    num, den = Tf, twoM
     tol_f = F(tol)
-    cmax_bits = (M - tol.bit_length() - 2) // 2 + 1
-    need = M - tol.bit_length() - 2
-    p0, p1, q0, q1 = F(0), F(1), F(1), F(0)
+    Meff = M - margin
+    cmax_bits = (Meff - tol.bit_length() - 2) // 2 + 1
+    need = Meff - tol.bit_length() - 2
+    lim = twoM >> margin
+    p0, p1, q0, q1, sgn = F(0), F(1), F(1), F(0), -1  # (p_{j-1}, p_j, q_{j-1}, q_j), (-1)^j, j = -1
+    num, den = Tf, twoM
+    if state:
+        p0, p1, q0, q1, sgn = state["pq"]
+        num = -sgn * (q0 * Tf - p0 * twoM)  # r_{j-1}
+        den = sgn * (q1 * Tf - p1 * twoM)   # r_j
+        if not (0 <= den < num):  # not a continuation (should not happen): start over
+            p0, p1, q0, q1, sgn = F(0), F(1), F(1), F(0), -1
+            num, den = Tf, twoM
+    w = 2 * tol_f + 1
+    reliable = state is not None
+    saved = (p0, p1, q0, q1, sgn)
 
     def close(pp, qq):
-        return abs(Tf * qq - pp * twoM) <= tol_f * qq and 4 * tol_f * qq * qq <= twoM
+        return abs(Tf * qq - pp * twoM) <= tol_f * qq and 4 * tol_f * qq * qq <= lim
+
+    def finish(result):
+        if state is not None:
+            state["pq"] = saved
+        return result
 
     while den != 0:
         a, rem = divmod(num, den)
+        prev = (p0, p1, q0, q1, sgn)
         p0, p1 = p1, a * p1 + p0
         q0, q1 = q1, a * q1 + q0
+        sgn = -sgn
         num, den = den, rem
+        if reliable:
+            if rem >= q1 * w:  # r_j >= q_j w: quotients through j-1 are shared
+                saved = prev
+            else:
+                reliable = False
         b0 = q0.bit_length()
         if b0 > cmax_bits:
-            return None
+            return finish(None)
         # |T/2^M - p0/q0| > 1 / (2 q0 q1): p0/q0 can be close only once q0 q1 >~ 2^M / tol
         if b0 and b0 + q1.bit_length() + 2 >= need and close(p0, q0):
-            return int(p0), int(q0)
+            return finish((int(p0), int(q0)))
     if q1.bit_length() <= cmax_bits and close(p1, q1):
-        return int(p1), int(q1)
-    return None
+        return finish((int(p1), int(q1)))
+    return finish(None)
 
 
-def _reconstruct(X: list, M: int, E: int, sysm: _System):
-    """Common-denominator reconstruction of x ~ X / 2^M (error <= E / 2^M), verified."""
+def _reconstruct(X: list, M: int, E: int, sysm: _System, first=None):
+    """Common-denominator reconstruction of x ~ X / 2^M (error <= E / 2^M), verified.
+
+    ``first``: the result of ``_ratrecon(X[0], M, E)`` when already known."""
     F = _flint.fmpz if _flint is not None else int
     delta = F(1)
     nums = [None] * len(X)
@@ -299,7 +443,7 @@ def _reconstruct(X: list, M: int, E: int, sysm: _System):
         if abs(T - ni * twoM) <= delta * E:
             nums[i] = ni
             continue
-        rr = _ratrecon(int(T), M, int(delta) * E)
+        rr = first if (i == 0 and first is not None) else _ratrecon(int(T), M, int(delta) * E)
         if rr is None:
             return None
         a, c = rr
@@ -343,7 +487,7 @@ def _dyadic_solve(sysm: _System, stats: dict):
     limit = 1 << (62 - d)
     Au = A.astype(np.uint64)
     Af = A.astype(np.float64)
-    fs = _FloatSolver(A, sysm.scale)
+    fs = _FloatSolver(A, sysm.scale, sysm.p / sysm.q, sysm.stochastic)
     # ||A^-1||_inf <= 1 / ((1 - gamma) min(q d_a)) = 1 / ((q - p) min d_a)
     inv_den = (sysm.q - sysm.p) * int(sysm.den.min())
     H = _hadamard_bits(Af)
@@ -356,6 +500,7 @@ def _dyadic_solve(sysm: _System, stats: dict):
     cur = np.zeros(m, dtype=np.int64)
     r = b.copy()
     next_try = 256
+    cf: dict = {}  # incremental continued-fraction state of the first entry
     solves = 0
     tries = 0
     last_max = None
@@ -410,18 +555,42 @@ def _dyadic_solve(sysm: _System, stats: dict):
         guaranteed = Mbits >= 2 * H + E.bit_length() + 8
         if P >= 1 and (done or Mbits >= next_try or guaranteed):
             tries += 1
-            X = _assemble(dig, top, P, d, nbytes)
-            res = _reconstruct(X, Mbits, E, sysm)
+            # cheap probe first: the first entry alone (its denominator is usually
+            # already the common one); only then assemble and reconstruct everything
+            ok, first = (True, None) if (done or guaranteed) else _probe(dig, top, P, d, nbytes, Mbits, E, cf)
+            if not ok:
+                res = None
+            else:
+                X = _assemble(dig, top, P, d, nbytes)
+                res = _reconstruct(X, Mbits, E, sysm, first)
             if res is not None:
-                stats.update(lift_solves=solves, lift_bits=Mbits, reconstruct_tries=tries, digit_bits=d)
+                stats.update(lift_solves=solves, lift_bits=Mbits, reconstruct_tries=tries, digit_bits=d,
+                             **fs.stats)
                 return res
             if guaranteed:
                 raise SolverError("internal: rational reconstruction failed within the Hadamard bound")
-            next_try = Mbits * 2 if Mbits * 2 < H else Mbits + max(256, int(H / 8))
+            # probes are incremental (cheap): try often once near the Hadamard bound
+            next_try = Mbits * 2 if Mbits * 2 < H else Mbits + max(256, int(H / 128))
 
 
-def _assemble(dig, top, P, d, nbytes) -> list:
-    """Python ints X_i = top_i 2^(dP) + sum_k dig[k, i] 2^(d (P-1-k))."""
+def _probe(dig, top, P, d, nbytes, Mbits, E, cf: dict):
+    """Could reconstruction succeed at this precision?  (False, None) when the first
+    entry has no reconstruction (so the full one would fail too); else (True, its
+    reconstruction or None).  Incremental across calls through ``cf``."""
+    X0 = _assemble(dig, top, P, d, nbytes, cols=[0])[0]
+    if Mbits <= 0:
+        return True, None
+    n0 = (X0 + (1 << (Mbits - 1))) >> Mbits
+    if abs(X0 - (n0 << Mbits)) <= E:
+        return True, None
+    rr = _ratrecon(X0, Mbits, E, cf, margin=_PROBE_MARGIN)
+    return rr is not None, rr
+
+
+def _assemble(dig, top, P, d, nbytes, cols=None) -> list:
+    """Python ints X_i = top_i 2^(dP) + sum_k dig[k, i] 2^(d (P-1-k)) (i in cols, default all)."""
+    if cols is not None:
+        dig, top = dig[:, cols], top[cols]
     block = np.ascontiguousarray(dig[P - 1 :: -1].T) if P else np.zeros((len(top), 0), np.uint32)
     if nbytes == 4:
         raw = block
@@ -569,6 +738,36 @@ def _common_denominator(values: np.ndarray):
     return n, D
 
 
+def _exact_q(M: MDP, values, gamma) -> np.ndarray:
+    """Q(a) = R(a) + gamma sum_s' T(a)(s') v(s') for every action, as reduced Fractions.
+
+    Integer arithmetic on one common denominator (no Fraction arithmetic per term):
+    the same path as the certificate.  ``values``: exact rationals, one per state.
+    """
+    _check_exact(M)
+    g = _gamma(gamma)
+    vals = np.asarray(values, dtype=object)
+    if vals.shape != (M.n_states,):
+        raise SolverError(f"values must have one entry per state ({M.n_states}), got shape {vals.shape}")
+    n_all, D = _common_denominator(vals)
+    numQ, _, G = _bellman(M, n_all, D, g)
+    fr = np.empty(M.n_states, dtype=object)
+    fr[:] = [ex.to_fraction(v) for v in vals.tolist()]
+    return _q_fractions(M, fr, numQ, G, D, g)
+
+
+def _max_gap(a, b):
+    """(max_i a_i - b_i, argmax) of two vectors of exact rationals, compared as integers
+    on common denominators (no Fraction arithmetic per entry).  Empty: (0, -1)."""
+    if len(a) == 0:
+        return Fraction(0), -1
+    na, Da = _common_denominator(np.asarray(a, dtype=object))
+    nb, Db = _common_denominator(np.asarray(b, dtype=object))
+    diff = na * Db - nb * Da
+    k = int(np.argmax(diff))
+    return Fraction(int(diff[k]), Da * Db), k
+
+
 def certify_optimal(M: MDP, values, gamma):
     """Exact Bellman optimality check: v(s) == max_{a at s} R(a) + gamma sum T(a)(s') v(s').
 
@@ -613,9 +812,10 @@ def exact_optimal_actions(M: MDP, Q) -> np.ndarray:
 
 def _float_candidate(M: MDP, g: Fraction) -> np.ndarray:
     """Candidate policy from a float solve: ``catmdp.solve.policy_iteration`` on small
-    MDPs; above ``_SPLU_MAX`` states the private GMRES-based policy iteration (measured:
-    0.25 s at 10,000 states where ``solve.policy_iteration`` had not finished in 4 min)."""
-    if M.n_states > _SPLU_MAX:
+    MDPs; above ``_SMALL_CANDIDATE`` states the private GMRES-based policy iteration
+    (measured under load: 0.76 s at 1,000 states, 0.25 s at 10,000 states where
+    ``solve.policy_iteration`` took 27 s at 3,000 and had not finished in 4 min at 10,000)."""
+    if M.n_states > _SMALL_CANDIDATE:
         return _float_policy_iteration(M, float(g))
     try:
         from .solve import policy_iteration as _pi

@@ -498,6 +498,20 @@ def _patch_rows(p: _Prep, P: sp.csr_array, r: np.ndarray, rows: np.ndarray, pos:
     return True
 
 
+def _greedy_pos(p: _Prep, Qs: np.ndarray, BV: np.ndarray, inv_cache: list) -> np.ndarray:
+    """Positions (in sorted action order) of the greedy action of each non-terminal state."""
+    if p.uniform:
+        pos = np.argmax(Qs.reshape(p.n, p.k), axis=1)
+        pos += np.arange(0, p.n * p.k, p.k)
+        return pos
+    pol = _segargmax(p, Qs, BV)
+    if not inv_cache:
+        inv = np.empty(p.nA, dtype=np.int64)
+        inv[p.orig_index] = np.arange(p.nA)
+        inv_cache.append(inv)
+    return inv_cache[0][pol[p.has]]
+
+
 def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int = 100_000,
                               warm_start=None, inner: int | None = None,
                               inner_ratio: float = 0.01, max_inner: int = 100,
@@ -530,7 +544,7 @@ def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int 
     nh = int(has.sum())
     tmp = np.empty(nh)
     prev_pol = None
-    inv = None
+    inv_cache: list = []
     P = r = None
     while True:
         _matvec(p.T, V, Qs)
@@ -549,16 +563,7 @@ def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int 
             values[p.terminal] = 0.0
             break
         # greedy policy (positions in sorted action order)
-        if p.uniform:
-            k = p.k
-            pos = np.argmax(Qs.reshape(n, k), axis=1)
-            pos += np.arange(0, n * k, k)
-        else:
-            pol = _segargmax(p, Qs, BV)
-            if inv is None:
-                inv = np.empty(p.nA, dtype=np.int64)
-                inv[p.orig_index] = np.arange(p.nA)
-            pos = inv[pol[has]]
+        pos = _greedy_pos(p, Qs, BV, inv_cache)
         if prev_pol is not None:
             changed = np.flatnonzero(pos != prev_pol)
             frac = len(changed) / max(nh, 1)
@@ -658,10 +663,10 @@ def gauss_seidel(M, gamma, tol: float = DEFAULT_TOL, max_iter: int = 100_000,
     Sweeps update the BFS layers around the terminal states in increasing distance,
     each with the freshest values, starting (without warm start) from the sub-solution
     V0 = min(min R, 0)/(1-gamma) at non-terminal states, so that the iterates increase
-    monotonically and the goal's value spreads outwards in a single sweep.  When a sweep changes V by less than
-    tol (1-gamma)/gamma, one Jacobi sweep computes the guaranteed MacQueen bound of
-    ``value_iteration``; it stops when that bound is <= tol.  ``iterations`` counts
-    Gauss-Seidel plus check sweeps.
+    monotonically and the goal's value spreads outwards in a single sweep.  When a
+    sweep changes V by less than tol (1-gamma)/gamma, one Jacobi sweep computes the
+    guaranteed MacQueen bound of ``value_iteration``; it stops when that bound is
+    <= tol.  ``iterations`` counts Gauss-Seidel plus Jacobi check sweeps.
     """
     g = _check_gamma(gamma, allow_one=False)
     p = _prep(M)
@@ -669,7 +674,7 @@ def gauss_seidel(M, gamma, tol: float = DEFAULT_TOL, max_iter: int = 100_000,
     V = _initial_values(M, g, warm_start)
     if p.nA == 0:
         return _result(M, p, np.zeros(n), g, 0, 0.0, 0.0, "gauss_seidel", 0)
-    if warm_start is None and p.nA:
+    if warm_start is None:
         # a sub-solution (B V0 >= V0): Gauss-Seidel then increases monotonically to v*
         V[p.has] = min(float(M.R.min()), 0.0) / (1.0 - g)
     L = _layers(M, p)
@@ -677,7 +682,7 @@ def gauss_seidel(M, gamma, tol: float = DEFAULT_TOL, max_iter: int = 100_000,
     Qs = np.empty(p.nA)
     BV = np.empty(n)
     it = 0
-    target = tol / c
+    target = tol / c if c > 0 else np.inf
     while True:
         old = V.copy()
         _gs_sweep(L, V, g)

@@ -46,11 +46,42 @@ def argmax_mask(M, Q, tol) -> np.ndarray:
     Works on float arrays and on object arrays of Fraction (tol = 0: exact)."""
     if M.n_actions == 0:
         return np.zeros(0, dtype=bool)
+    if Q.dtype == object and tol == 0:
+        fast = _exact_argmax_mask(M, Q)
+        if fast is not None:
+            return fast
     order, starts = M.action_order, M.action_starts
     has = M.action_counts > 0
     best = np.empty(M.n_states, dtype=Q.dtype)
     best[has] = np.maximum.reduceat(Q[order], starts[:-1][has])
     return np.asarray(Q >= best[M.psi] - tol, dtype=bool)
+
+
+def _exact_argmax_mask(M, Q):
+    """Exact argmax sets of an object array of rationals with a float prefilter: float()
+    of a Fraction is correctly rounded, hence monotone, so every exact maximizer has the
+    state's largest float; only those candidates are compared exactly (usually one or
+    two per state instead of a Fraction comparison per action).  None if a value does
+    not convert to a finite float."""
+    vals = Q.tolist()
+    try:
+        Qf = np.array([float(v) for v in vals], dtype=np.float64)
+    except (OverflowError, TypeError, ValueError):
+        return None
+    if not np.all(np.isfinite(Qf)):
+        return None
+    fmax = np.full(M.n_states, -np.inf)
+    np.maximum.at(fmax, M.psi, Qf)
+    cand = np.flatnonzero(Qf == fmax[M.psi])
+    best: dict = {}
+    for a in cand.tolist():
+        s = int(M.psi[a])
+        if s not in best or vals[a] > best[s]:
+            best[s] = vals[a]
+    mask = np.zeros(M.n_actions, dtype=bool)
+    for a in cand.tolist():
+        mask[a] = bool(vals[a] == best[int(M.psi[a])])
+    return mask
 
 
 def stitched_policy(zigzag: ZigZag, policies) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +169,10 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
     star = optimize(C, gamma)
     v_star, Q_star = star.values, star.Q
     policy, owner = stitched_policy(zigzag, pis)
-    v_st = evaluate(C, policy, gamma).values
+    if exact and np.array_equal(policy, star.policy):
+        v_st = v_star  # the same policy: its exact value is v*, no second solve
+    else:
+        v_st = evaluate(C, policy, gamma).values
     opt_C = argmax_mask(C, Q_star, tol)
 
     # (3) direct condition, and the local-monotone condition, where pi_i is followed
@@ -153,14 +187,24 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
         local_fail += [(i, int(s)) for s in np.unique(M.psi[bad])]
         # (2) the literal condition: argmax sets with v*_{C_n} and with v*_{C_[i,n]}
         q_full = _component_q(M, leg.f, v_star, gamma)
-        trunc = zigzag.truncate(i).composite()
-        v_trunc = optimize(trunc.apex, gamma).values
-        q_trunc = _component_q(M, trunc.legs[0].f, v_trunc, gamma)
-        diff = argmax_mask(M, q_full, tol) != argmax_mask(M, q_trunc, tol)
+        if exact and i == 0:
+            # C_[0,n] is C_n (truncate(0) is the same diagram): q_trunc = q_full
+            diff = np.zeros(M.n_actions, dtype=bool)
+        else:
+            trunc = zigzag.truncate(i).composite()
+            v_trunc = _iso_values(trunc.legs[0], sol) if exact and len(trunc.legs) == 1 else None
+            if v_trunc is None:
+                v_trunc = optimize(trunc.apex, gamma).values
+            q_trunc = _component_q(M, trunc.legs[0].f, v_trunc, gamma)
+            diff = argmax_mask(M, q_full, tol) != argmax_mask(M, q_trunc, tol)
         lit_fail += [(i, int(s)) for s in np.unique(M.psi[diff])]
-    d = v_star - v_st
-    k = int(np.argmax(d)) if len(d) else -1
-    gap = d[k] if len(d) else (Fraction(0) if exact else 0.0)
+    if exact:
+        from .exact_solve import _max_gap
+        gap, k = _max_gap(v_star, v_st)
+    else:
+        d = v_star - v_st
+        k = int(np.argmax(d)) if len(d) else -1
+        gap = d[k] if len(d) else 0.0
     optimal = bool(gap <= tol)
     return Theorem3Report(
         exact=exact, gamma=gamma, forward_moving=zigzag.is_forward_moving(), not_full=zigzag.not_full(),
@@ -174,9 +218,23 @@ def _component_q(M, f, v, gamma) -> np.ndarray:
     """sum_{s' in S_i} T_i(a)(s') (R_i(a) + gamma v(f(s'))) for every action of M_i."""
     vf = v[f]
     if M.is_exact and vf.dtype == object:
-        from .exact import exact_matvec
-        return M.R_exact + gamma * exact_matvec(M, vf)
+        from .exact_solve import _exact_q
+        # integer arithmetic on a common denominator, reduced Fractions out
+        return _exact_q(M, vf, gamma)
     return M.R + gamma * (M.T @ vf.astype(np.float64))
+
+
+def _iso_values(leg, sol):
+    """v* of the apex of a one-component composite M_i -> C_[i,i], from v* of M_i, when
+    the leg is an isomorphism (bijective on states and actions; optimal values are
+    invariant under isomorphisms); else None."""
+    M, C = leg.source, leg.target
+    if (M.n_states != C.n_states or M.n_actions != C.n_actions
+            or len(np.unique(leg.f)) != C.n_states or len(np.unique(leg.g)) != C.n_actions):
+        return None
+    v = np.empty(C.n_states, dtype=object)
+    v[leg.f] = sol.values
+    return v
 
 
 # ------------------------------------------------------------------ laws
