@@ -143,7 +143,7 @@ class _Prep:
                            else self.order.astype(np.int64))
 
 
-_PREP_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_PREP_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _prep(M) -> _Prep:
@@ -197,14 +197,6 @@ def _segargmax(p: _Prep, Qs: np.ndarray, vmax: np.ndarray) -> np.ndarray:
     cand = np.where(Qs >= vb, p.orig_index, np.iinfo(np.int64).max)
     pol[p.has] = np.minimum.reduceat(cand, p.ne_starts)
     return pol
-
-
-def _unsort(p: _Prep, Qs: np.ndarray) -> np.ndarray:
-    if p.order is None:
-        return Qs
-    Q = np.empty_like(Qs)
-    Q[p.order] = Qs
-    return Q
 
 
 # ------------------------------------------------------------------ validation
@@ -708,7 +700,7 @@ def gauss_seidel(M, gamma, tol: float = DEFAULT_TOL, max_iter: int = 100_000,
                    it * p.nA)
 
 
-_LAYER_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_LAYER_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _layers(M, p) -> _Layers:
@@ -815,7 +807,7 @@ def evaluate(M, policy, gamma, tol: float = 1e-10, method: str = "auto",
             values, bound = vals, 0.0
     values[~(M.action_counts > 0)] = 0.0
     Q = M.R + g * _matvec(M.T, values)
-    return SolveResult(values, Q, pol, 1, max(-dmin, dmax), float(bound), f"evaluate",
+    return SolveResult(values, Q, pol, 1, max(-dmin, dmax), float(bound), "evaluate",
                        False, M.n_actions, g)
 
 
