@@ -13,6 +13,8 @@ must be identical rationals.
     python benchmarks/bench_exact.py --quick
     python benchmarks/bench_exact.py --solvers           # exact linear solvers, small n
     python benchmarks/bench_exact.py --repr              # int64 rows vs Fraction arrays
+    python benchmarks/bench_exact.py --theorem3          # exact check_theorem3, 10,000-state zig-zag
+    python benchmarks/bench_exact.py --theorem3 --t3-sizes 350 350 350 --t3-glue 25
 """
 
 from __future__ import annotations
@@ -159,6 +161,71 @@ def main_compare(args) -> None:
               flush=True)
 
 
+# ------------------------------------------------------------ Theorem 3
+
+
+def random_zigzag(sizes=(3500, 3500, 3500), glue: int = 250, seed: int = 0):
+    """M_0 <- N_0 -> M_1 <- N_1 -> M_2 from random exact components (``random_exact_mdp``,
+    seeds seed, seed+1, ...): N_i is the canonical subprocess of M_i on its last ``glue``
+    states (no action stays inside such a random set, so N_i has no actions) and
+    N_i -> M_{i+1} sends them to the first ``glue`` states of M_{i+1}.  The composite has
+    sum(sizes) - glue (len(sizes) - 1) states (10,000 by default)."""
+    from catmdp import ZigZag
+    from catmdp.morphism import Morphism
+    from catmdp.subprocess import subprocess as sub
+
+    comps = [random_exact_mdp(n, seed=seed + i) for i, n in enumerate(sizes)]
+    ifs = []
+    for i in range(len(comps) - 1):
+        left = sub(comps[i], np.arange(sizes[i] - glue, sizes[i]))
+        if left.source.n_actions:
+            raise RuntimeError("the glued set has closed actions; pick another seed")
+        ifs.append((left, Morphism(left.source, comps[i + 1], np.arange(glue), [])))
+    return ZigZag(comps, ifs)
+
+
+def main_theorem3(args) -> None:
+    from catmdp import exact_solve as es
+    from catmdp import theorem3 as t3
+
+    t0 = time.perf_counter()
+    Z = random_zigzag(tuple(args.t3_sizes), args.t3_glue, args.seed)
+    C = Z.composite().apex
+    t_build = time.perf_counter() - t0
+    print(f"zig-zag: components {[M.n_states for M in Z.components]}, glue {args.t3_glue}, "
+          f"composite {C.n_states} states / {C.n_actions} actions (built in {t_build:.1f} s)", flush=True)
+    timing = {"policy_iteration_exact": [0.0, 0, 0], "evaluate_exact": [0.0, 0, 0]}
+
+    def timed(name, fn):
+        def run(M, gamma, *a, **k):
+            t = time.perf_counter()
+            out = fn(M, gamma, *a, **k)
+            dt = time.perf_counter() - t
+            timing[name][0] += dt
+            timing[name][1] += 1
+            timing[name][2] += M.n_states
+            print(f"    {name}({M.n_states} states): {dt:.1f} s", flush=True)
+            return out
+        return run
+
+    orig = es.policy_iteration_exact, es.evaluate_exact
+    es.policy_iteration_exact = timed("policy_iteration_exact", orig[0])
+    es.evaluate_exact = timed("evaluate_exact", orig[1])
+    try:
+        t0 = time.perf_counter()
+        rep = t3.check_theorem3(Z, GAMMA, exact=True)
+        total = time.perf_counter() - t0
+    finally:
+        es.policy_iteration_exact, es.evaluate_exact = orig
+    print(rep)
+    bits = max(v.denominator.bit_length() for v in rep.v_star)
+    solve_t = sum(v[0] for v in timing.values())
+    print(f"check_theorem3(Z, 19/20, exact=True): {total:.1f} s total; exact solves "
+          + ", ".join(f"{k} x{v[1]} ({v[2]} states) {v[0]:.1f} s" for k, v in timing.items())
+          + f"; everything else (Q, argmax sets, gap) {total - solve_t:.1f} s; "
+          f"v* denominators up to {bits} bits; gap {float(rep.gap):.3g} at state {rep.gap_state}")
+
+
 # ------------------------------------------------------- linear solvers
 
 
@@ -263,7 +330,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 200, 1000])
     ap.add_argument("--quick", action="store_true", help="sizes 50 100, Storm timeout 60 s")
-    ap.add_argument("--storm-timeout", type=float, default=900.0)
+    ap.add_argument("--storm-timeout", type=float, default=600.0)
     ap.add_argument("--storm-max", type=int, default=10**9, help="skip Storm above this size")
     ap.add_argument("--no-storm", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
@@ -272,6 +339,9 @@ def main() -> None:
     ap.add_argument("--gauss-max", type=int, default=100)
     ap.add_argument("--repr", action="store_true", help="int64 rows vs Fraction arrays")
     ap.add_argument("--repr-states", type=int, default=100_000)
+    ap.add_argument("--theorem3", action="store_true", help="exact check_theorem3 on a random zig-zag")
+    ap.add_argument("--t3-sizes", type=int, nargs="+", default=[3500, 3500, 3500])
+    ap.add_argument("--t3-glue", type=int, default=250)
     ap.add_argument("--storm-worker", nargs=3, metavar=("DRN", "N", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.storm_worker:
@@ -281,7 +351,9 @@ def main() -> None:
     if args.quick:
         args.sizes, args.storm_timeout = [50, 100], min(args.storm_timeout, 60.0)
         args.solver_sizes, args.repr_states = [25, 50], 10_000
-    if args.repr:
+    if args.theorem3:
+        main_theorem3(args)
+    elif args.repr:
         main_repr(args)
     elif args.solvers:
         main_solvers(args)

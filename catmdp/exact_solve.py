@@ -202,10 +202,6 @@ class _System:
         self.fits = bool(m == 0 or (int(den.max()) * (p + q) < 2**40
                                     and max(abs(int(v)) for v in b_obj) < 2**61))
         self.rows, self.cols, self.nums = rows[keep], cols[keep], nums[keep]
-        # P_pi stochastic on these states (no mass to terminal states, full rows)
-        rsum = np.zeros(m, dtype=np.int64)
-        np.add.at(rsum, self.rows, self.nums)
-        self.stochastic = bool(np.all(keep) and np.array_equal(rsum, den))
         self.p, self.q, self.den = p, q, den
         if self.fits:
             diag = sp.csr_array((q * den, (np.arange(m), np.arange(m))), shape=(m, m))
@@ -246,36 +242,40 @@ class _System:
 class _FloatSolver:
     """Approximate float64 solves with A = diag(scale) (I - gamma P).
 
-    Small systems: one SuperLU factorization reused for every solve.  Large systems
-    whose P is stochastic: a Perron-deflated Neumann iteration (below), with GMRES /
-    SuperLU as a fallback when it does not converge fast enough.
+    Small systems: one SuperLU factorization reused for every solve.  Large systems:
+    block back-substitution over the strongly connected components of P (at most
+    ``_MAX_BLOCKS``; sinks first), each block by a Perron-deflated Neumann iteration
+    (``_Neumann``) or SuperLU when small; GMRES / SuperLU on the whole system when
+    that does not apply or does not converge fast enough.
     """
 
-    def __init__(self, A: sp.csr_array, scale: np.ndarray, gamma: float, stochastic: bool):
+    def __init__(self, A: sp.csr_array, scale: np.ndarray, gamma: float):
         self.inv_scale = 1.0 / scale.astype(np.float64)
         B = sp.csr_array(sp.diags_array(self.inv_scale) @ A.astype(np.float64))
         self.B = B
         m = B.shape[0]
         self.lu = None
-        self.neumann = None
+        self.blocks = None
+        self.stats = {"neumann_iterations": 0, "neumann_fallbacks": 0, "blocks": 0}
         if m <= _SPLU_MAX:
             self.lu = spla.splu(B.tocsc())
-        elif stochastic and 0 < gamma:
-            self.neumann = _Neumann.build(B, gamma)
-        self.stats = {"neumann_iterations": 0, "neumann_fallbacks": 0}
+        elif 0 < gamma:
+            self.blocks = _Blocks.build(B, gamma)
+            if self.blocks is not None:
+                self.stats["blocks"] = len(self.blocks.order)
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         rhs = r * self.inv_scale
         if self.lu is not None:
             return self.lu.solve(rhs)
-        if self.neumann is not None:
-            x, its = self.neumann.solve(rhs)
+        if self.blocks is not None:
+            x, its = self.blocks.solve(rhs)
             self.stats["neumann_iterations"] += its
             if x is not None:
                 return x
             self.stats["neumann_fallbacks"] += 1
             if self.stats["neumann_fallbacks"] > 3:  # it does not suit this system
-                self.neumann = None
+                self.blocks = None
         x, info = spla.gmres(self.B, rhs, rtol=1e-14, atol=0.0, restart=40, maxiter=20)
         if info != 0:  # GMRES struggled: fall back to a direct solve
             self.lu = spla.splu(self.B.tocsc())
@@ -283,24 +283,113 @@ class _FloatSolver:
         return x
 
 
-class _Neumann:
-    """(I - gamma P) x = c for a stochastic P by a Perron-deflated Neumann iteration.
+_MAX_BLOCKS = 64  # block back-substitution only over this many strongly connected components
 
-    rho = c - (I - gamma P) x;  x <- x + rho + gamma / (1 - gamma) (pi . rho) 1, with pi
-    the stationary distribution of P (pi P = pi, P 1 = 1).  The error maps to
-    gamma (P - 1 pi) e, so it contracts at rate gamma |lambda_2(P)| instead of gamma
-    (measured |lambda_2| ~ 0.48 on the benchmark's random MDPs: ~1.1 bits per sparse
-    matvec).  The fixed point is exact whatever the accuracy of pi (the correction is
-    a multiple of the residual), and every solve is only a candidate for the exact
-    residual check, so a poor pi can only cost speed; a solve that stalls returns None.
+
+class _Blocks:
+    """(I - gamma P) x = c by back-substitution over the strongly connected components
+    of P in reverse topological order: x_B solves (I - gamma P_BB) x_B = c_B + gamma
+    P_B,later x_later.  The full residual is then the stack of the block residuals."""
+
+    def __init__(self, order, solvers, couple):
+        self.order, self.solvers, self.couple = order, solvers, couple
+
+    @classmethod
+    def build(cls, B, gamma: float):
+        from scipy.sparse.csgraph import connected_components
+
+        m = B.shape[0]
+        P = sp.csr_array((sp.eye_array(m, format="csr") - B) * (1.0 / gamma))
+        P.eliminate_zeros()
+        nb, lab = connected_components(P, directed=True, connection="strong")
+        if nb > _MAX_BLOCKS:
+            return None
+        rows = np.repeat(np.arange(m), np.diff(P.indptr))
+        lr, lc = lab[rows], lab[P.indices]
+        cross = lr != lc
+        deps = {b: set() for b in range(nb)}
+        for u, v in set(zip(lr[cross].tolist(), lc[cross].tolist())):
+            deps[u].add(v)  # block u needs block v first
+        order, done = [], set()
+        while len(order) < nb:  # Kahn, sinks first
+            ready = [b for b in range(nb) if b not in done and deps[b] <= done]
+            if not ready:  # pragma: no cover - the condensation is acyclic
+                return None
+            order += ready
+            done.update(ready)
+        solvers, couple = [], []
+        for b in order:
+            idx = np.flatnonzero(lab == b)
+            Pb = sp.csr_array(P[idx])
+            PBB = sp.csr_array(Pb[:, idx])
+            if len(idx) <= _SPLU_MAX:
+                Ab = sp.csc_array(sp.eye_array(len(idx), format="csc") - gamma * PBB)
+                solvers.append(_LU(spla.splu(Ab)))
+            else:
+                nm = _Neumann.build(PBB, gamma)
+                if nm is None:
+                    return None
+                solvers.append(nm)
+            out = np.ones(m, dtype=bool)
+            out[idx] = False
+            Pout = sp.csr_array(Pb.multiply(out[None, :]))
+            Pout.eliminate_zeros()
+            couple.append((idx, sp.csr_array(Pout * gamma) if Pout.nnz else None))
+        return cls(order, solvers, couple)
+
+    def solve(self, c: np.ndarray):
+        if len(self.solvers) == 1:
+            return self.solvers[0].solve(c)
+        x = np.zeros(len(c))
+        its = 0
+        for solver, (idx, gPout) in zip(self.solvers, self.couple):
+            rhs = c[idx] if gPout is None else c[idx] + gPout @ x
+            xb, k = solver.solve(rhs)
+            its += k
+            if xb is None:
+                return None, its
+            x[idx] = xb
+        return x, its
+
+
+class _LU:
+    def __init__(self, lu):
+        self.lu = lu
+
+    def solve(self, c):
+        return self.lu.solve(c), 0
+
+
+class _Neumann:
+    """(I - gamma P) x = c for a nonnegative P (spectral radius <= 1) by a deflated
+    Neumann (Richardson) iteration.
+
+    Z, W: real bases of the right and left invariant subspaces of P for its k largest
+    eigenvalues (ARPACK; k chosen by a cost model, usually 1: the Perron pair).  With
+    the residual rho = c - (I - gamma P) x, one step is a coarse correction
+    x += Z y, y = (W^T A Z)^-1 W^T rho (A = I - gamma P), then x += rho.  The error maps
+    to gamma P (I - Z (W^T A Z)^-1 W^T A) e, which removes the k slow eigenvalues: it
+    contracts at rate gamma |lambda_(k+1)| instead of gamma (for k = 1 and a stochastic
+    P this is x += rho + gamma / (1 - gamma) (pi . rho) 1 with pi the stationary
+    distribution).  Measured |lambda_2| ~ 0.48 on the benchmark's random MDPs (~1.1 bits
+    per sparse matvec); on zig-zag composites the glued components give a few
+    eigenvalues near 1, which k > 1 removes.  The fixed point is exact whatever the
+    accuracy of Z, W (the correction is a function of the residual), and every solve
+    is only a candidate for the exact residual check, so poor eigenvectors can only
+    cost speed; a stalling solve returns None.
     """
 
-    def __init__(self, P, gamma, pi, rate):
-        self.P, self.gamma, self.pi, self.rate = P, gamma, pi, rate
-        self.k = gamma / (1.0 - gamma)
+    def __init__(self, P, gamma, Z, W):
+        self.gamma = gamma
         self.gP = sp.csr_array(P * gamma)
         self.gP.sort_indices()
         self._buf = np.zeros(P.shape[0])
+        self.Z = np.ascontiguousarray(Z)
+        self.AZ = np.ascontiguousarray(Z - self.gP @ Z)
+        self.WT = np.ascontiguousarray(W.T)
+        Mc = self.WT @ self.AZ
+        self.Minv = np.linalg.inv(Mc)
+        self.k = Z.shape[1]
 
     def _gPx(self, x):
         """gamma P x (the buffer is reused: consume the result before the next call)."""
@@ -312,32 +401,71 @@ class _Neumann:
         _csr_matvec(gP.shape[0], gP.shape[1], gP.indptr, gP.indices, gP.data, x, y)
         return y
 
+    @staticmethod
+    def _eig(P, k):
+        """Eigenpairs of the k largest |lambda| (fewer if ARPACK does not converge)."""
+        m = P.shape[0]
+        try:
+            vals, vecs = spla.eigs(P, k=k, which="LM", tol=1e-10, maxiter=max(300, 20 * k),
+                                   v0=np.ones(m))
+        except spla.ArpackNoConvergence as exc:
+            vals, vecs = exc.eigenvalues, exc.eigenvectors
+        order = np.lexsort((-vals.imag, -np.round(np.abs(vals), 9)))
+        return vals[order], vecs[:, order]
+
+    @staticmethod
+    def _real_basis(vals, vecs, k):
+        cols = []
+        for j in range(k):
+            v = vecs[:, j]
+            if abs(vals[j].imag) <= 1e-12 * max(1.0, abs(vals[j])):
+                cols.append(v.real)
+            elif vals[j].imag > 0:
+                cols += [v.real, v.imag]
+        return np.column_stack(cols) if cols else None
+
     @classmethod
-    def build(cls, B, gamma: float):
-        m = B.shape[0]
-        P = sp.csr_array((sp.eye_array(m, format="csr") - B) * (1.0 / gamma))
-        P.eliminate_zeros()
-        PT = sp.csr_array(P.T)
-        pi = np.full(m, 1.0 / m)
-        prev = None
-        for _ in range(400):  # power iteration for pi (rate |lambda_2|)
-            nxt = PT @ pi
-            nxt /= nxt.sum()
-            delta = float(np.abs(nxt - pi).sum())
-            pi = nxt
-            if delta < 1e-15:
-                break
-            if prev is not None and delta > 0.999 * prev and delta > 1e-9:
-                return None  # not converging: periodic or several recurrent classes
-            prev = delta
-        if float(np.abs(PT @ pi - pi).sum()) > 1e-12:
+    def build(cls, P, gamma: float, kmax: int = 6):
+        m = P.shape[0]
+        K = min(kmax, m - 2)
+        if K < 1:
             return None
-        return cls(P, gamma, pi, None)
+        rv, rV = cls._eig(P, K)
+        lv, lV = cls._eig(sp.csr_array(P.T), K)
+        n = min(len(rv), len(lv))
+        if n == 0:
+            return None
+        mods = np.abs(rv[:n])
+        # cost model: bits per iteration -log2(gamma |lambda_(k+1)|) over the work of one
+        # iteration (one sparse matvec, a few vector passes, 3 m k for the coarse step)
+        best, best_k = -np.inf, 0
+        for k in range(1, n + 1):
+            nxt = mods[k] if k < n else mods[n - 1]
+            if k < n and mods[k - 1] - mods[k] <= 1e-7:
+                continue  # would split a conjugate pair / a cluster
+            if not np.allclose(rv[:k], lv[:k], atol=1e-7):
+                continue  # left and right spectra disagree: unreliable
+            gain = -np.log2(max(gamma * nxt, 1e-300))
+            cost = P.nnz + 6 * m + 3 * m * k
+            if gain / cost > best:
+                best, best_k = gain / cost, k
+        if best_k == 0:
+            return None
+        Z = cls._real_basis(rv, rV, best_k)
+        W = cls._real_basis(lv, lV, best_k)
+        if Z is None or W is None or Z.shape != W.shape:
+            return None
+        try:
+            return cls(P, gamma, Z, W)
+        except np.linalg.LinAlgError:
+            return None
 
     def solve(self, c: np.ndarray, max_iter: int = 200):
-        g, pi, k = self.gamma, self.pi, self.k
+        g, Z, AZ, WT, Minv = self.gamma, self.Z, self.AZ, self.WT, self.Minv
         cmax = float(np.abs(c).max(initial=0.0))
-        x = c + k * float(pi @ c)
+        y = Minv @ (WT @ c)
+        x = Z @ y
+        x += c - AZ @ y
         # stop when the float residual is below the rounding error of the integer
         # candidate (|A| row sums ~ (1 + gamma) scale), or at float precision
         tol = max(0.25, cmax * 2.0**-44 / (1.0 - g))
@@ -351,8 +479,10 @@ class _Neumann:
             if it > 8 and rmax > 0.9 * last:
                 return None, it
             last = rmax
+            y = Minv @ (WT @ rho)
+            x += Z @ y
+            rho -= AZ @ y
             x += rho
-            x += k * float(pi @ rho)
         return None, max_iter
 
 
@@ -487,7 +617,7 @@ def _dyadic_solve(sysm: _System, stats: dict):
     limit = 1 << (62 - d)
     Au = A.astype(np.uint64)
     Af = A.astype(np.float64)
-    fs = _FloatSolver(A, sysm.scale, sysm.p / sysm.q, sysm.stochastic)
+    fs = _FloatSolver(A, sysm.scale, sysm.p / sysm.q)
     # ||A^-1||_inf <= 1 / ((1 - gamma) min(q d_a)) = 1 / ((q - p) min d_a)
     inv_den = (sysm.q - sysm.p) * int(sysm.den.min())
     H = _hadamard_bits(Af)

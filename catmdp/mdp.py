@@ -387,14 +387,18 @@ def _validate(m: MDP) -> None:
         a = int(np.flatnonzero(~np.isfinite(R))[0])
         raise MDPValidationError(f"{m_action(m, a)}: reward {R[a]} is not finite")
     data = m.T.data
-    rows = _row_ids(m.T.indptr)
+    indptr = m.T.indptr
+
+    def row_of(k: int) -> int:
+        return int(np.searchsorted(indptr, k, side="right")) - 1
+
     if not np.all(np.isfinite(data)):
         k = int(np.flatnonzero(~np.isfinite(data))[0])
-        raise MDPValidationError(f"{m_action(m, rows[k])}: probability {data[k]} of reaching "
+        raise MDPValidationError(f"{m_action(m, row_of(k))}: probability {data[k]} of reaching "
                                  f"state {m.T.indices[k]} is not finite")
     if np.any(data < 0):
         k = int(np.flatnonzero(data < 0)[0])
-        raise MDPValidationError(f"{m_action(m, rows[k])}: negative probability {data[k]} of "
+        raise MDPValidationError(f"{m_action(m, row_of(k))}: negative probability {data[k]} of "
                                  f"reaching state {m.T.indices[k]}")
     if m.T_num is not None:
         if m.T_den is None or m.R_exact is None or len(m.T_num) != len(data) or len(m.T_den) != n_actions:
@@ -406,7 +410,10 @@ def _validate(m: MDP) -> None:
             raise MDPValidationError(f"{m_action(m, a)}: probabilities sum to "
                                      f"{Fraction(int(sums[a]), int(m.T_den[a]))}, not 1")
     else:
-        sums = np.bincount(rows, weights=data, minlength=n_actions)
+        sums = np.zeros(n_actions)
+        nonempty = np.flatnonzero(np.diff(indptr) > 0)
+        if len(nonempty):
+            sums[nonempty] = np.add.reduceat(data, indptr[nonempty])
         bad = np.flatnonzero(np.abs(sums - 1.0) > ATOL)
         if len(bad):
             a = int(bad[0])
