@@ -217,7 +217,9 @@ def main_theorem3(args) -> None:
         total = time.perf_counter() - t0
     finally:
         es.policy_iteration_exact, es.evaluate_exact = orig
-    print(rep)
+    sys.set_int_max_str_digits(0)  # the report prints the exact gap (huge integers)
+    for line in str(rep).splitlines():
+        print(line if len(line) <= 240 else line[:200] + f" ... ({len(line)} characters)")
     bits = max(v.denominator.bit_length() for v in rep.v_star)
     solve_t = sum(v[0] for v in timing.values())
     print(f"check_theorem3(Z, 19/20, exact=True): {total:.1f} s total; exact solves "

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+import numpy as np
+
 from .colimit import pushout
 from .mdp import MDP
 from .morphism import Morphism, identity
@@ -25,7 +27,7 @@ def reach_mdp(n: int = 4) -> MDP:
     """Distance cells d = n-1 .. 0 to the object; 'toward' moves one cell closer with
     probability 3/4 (expected reward 3/4), 'away' one cell back (reward -1)."""
     states = [f"d{d}" for d in range(n - 1, -1, -1)]
-    acts = {}
+    acts: dict[str, dict] = {}
     for d in range(n - 1, 0, -1):
         acts[f"toward@d{d}"] = {"state": f"d{d}", "T": {f"d{d - 1}": "3/4", f"d{d}": "1/4"}, "R": "3/4"}
         if d < n - 1:
@@ -48,7 +50,7 @@ def lift_zigzag() -> ZigZag:
     """reach <- reached -> lift, glued at the object cell d0."""
     reach, lift = reach_mdp(), lift_mdp()
     reached = subprocess(reach, ["d0"])  # N_r: distance below one cell; no actions
-    into_lift = Morphism(reached.source, lift, [0], [])
+    into_lift = Morphism(reached.source, lift, np.array([0]), np.zeros(0, dtype=np.int64))
     return ZigZag([reach, lift], [(reached, into_lift)])
 
 
@@ -98,7 +100,7 @@ def run(out=print) -> bool:
     out(f"  forward-moving: {Z.is_forward_moving()}")
     report = check_theorem3(Z, GAMMA)
     out(f"\n{report}")
-    names = C.state_labels
+    names = C.state_labels or tuple(range(C.n_states))
     vals = ", ".join(f"{names[s]}: {report.v_star[s]}" for s in range(C.n_states))
     out(f"  v* on the composite: {vals}")
     ok &= bool(report.optimal)

@@ -63,9 +63,10 @@ class MDP:
     R: np.ndarray
     state_labels: tuple | None = None
     action_labels: tuple | None = None
-    T_num: np.ndarray | None = None
-    T_den: np.ndarray | None = None
-    R_exact: np.ndarray | None = None
+    # exact data: None on float MDPs (test ``is_exact`` first)
+    T_num: np.ndarray = None  # type: ignore[assignment]
+    T_den: np.ndarray = None  # type: ignore[assignment]
+    R_exact: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self):
         _validate(self)
@@ -227,6 +228,8 @@ class MDP:
         T = self.T
         for a in range(self.n_actions):
             lo, hi = T.indptr[a], T.indptr[a + 1]
+            row: dict
+            r: object
             if self.is_exact:
                 row = {sl[c]: str(Fraction(int(n), int(self.T_den[a])))
                        for c, n in zip(T.indices[lo:hi], self.T_num[lo:hi])}

@@ -93,6 +93,8 @@ class Morphism:
         for cond, mask in self.violation_masks(atol).items():
             for a in np.flatnonzero(mask)[: None if limit is None else max(0, limit - len(out))]:
                 a = int(a)
+                lhs: object
+                rhs: object
                 if cond == "psi":
                     lhs, rhs = int(f[M1.psi[a]]), int(M2.psi[g[a]])
                 elif cond == "T":
@@ -118,7 +120,7 @@ class Morphism:
             counts = ", ".join(f"{k}: {int(m.sum())}" for k, m in masks.items() if m.any())
             lines = "\n  ".join(str(v) for v in vs)
             raise MorphismError(f"not a morphism: {total} violations ({counts}); first {len(vs)}:\n  "
-                                f"{lines}", vs)
+                                f"{lines}", tuple(vs))
         return self
 
     def is_injective(self) -> bool:

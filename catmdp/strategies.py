@@ -108,7 +108,7 @@ def morphism_into(draw, M2: MDP, max_states: int = 6, max_actions: int = 8,
         for _ in range(n_act):
             a2 = int(draw(st.sampled_from(allowed.tolist())))
             s1 = draw(st.sampled_from(pre[int(M2.psi[a2])]))
-            row = {}
+            row: dict[int, Fraction] = {}
             for t, p in rows2[a2].items():
                 ks = pre[t]
                 w = draw(st.lists(st.integers(1, 3), min_size=len(ks), max_size=len(ks)))
@@ -153,10 +153,12 @@ def quotient_of(draw, M: MDP, merge_actions: bool | None = None) -> Morphism:
     k = int(c.max()) + 1
     P, den = pushforward(M, c, k)
     merge = draw(st.booleans()) if merge_actions is None else merge_actions
-    keys, g, reps = {}, [], []
+    keys: dict[tuple, int] = {}
+    g: list[int] = []
+    reps: list[int] = []
     for a in range(M.n_actions):
         lo, hi = P.indptr[a], P.indptr[a + 1]
-        key = (int(c[M.psi[a]]), int(den[a]), tuple(P.indices[lo:hi].tolist()),
+        key: tuple = (int(c[M.psi[a]]), int(den[a]), tuple(P.indices[lo:hi].tolist()),
                tuple(P.data[lo:hi].tolist()), M.R_exact[a])
         if not merge:
             key = (a,)

@@ -27,8 +27,8 @@ from .subprocess import factor, puncture
 class ZigZag:
     """``ZigZag(components=[M0..Mn], interfaces=[(N0->M0, N0->M1), ...])``, checked on creation."""
 
-    components: tuple[MDP, ...]
-    interfaces: tuple[tuple[Morphism, Morphism], ...]
+    components: Sequence[MDP]
+    interfaces: Sequence[tuple[Morphism, Morphism]]
     atol: float = ATOL
 
     def __post_init__(self):
