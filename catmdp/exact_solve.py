@@ -984,7 +984,7 @@ def _float_policy_iteration(M: MDP, gamma: float, max_iter: int = 200) -> np.nda
         Q = M.R + gamma * (M.T @ v)
         best = np.full(n, -np.inf)
         np.maximum.at(best, M.psi, Q)
-        tol = 1e-12 * (1.0 + np.abs(best))
+        tol = 1e-12 * (1.0 + np.abs(np.where(has, best, 0.0)))  # no inf - inf at terminal states
         cur_q = np.full(n, -np.inf)
         cur_q[states] = Q[acts]
         improve = has & (best > cur_q + tol)

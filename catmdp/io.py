@@ -25,6 +25,7 @@ import zlib
 from collections.abc import Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -431,7 +432,7 @@ def prism_labels(prefix) -> dict[str, list[int]]:
 
 def _parse_rows(path: str, header: bool, exact: bool) -> list[tuple[int, int, int, object]]:
     lines = _read_lines(path)
-    out = []
+    out: list[tuple[int, int, int, object]] = []
     start = 0
     if header:
         if not lines or lines[0].strip() != "mdp":
@@ -475,7 +476,7 @@ def read_prism(prefix, exact: bool | None = None) -> MDP:
     trew = _parse_rows(rew_path, False, exact) if os.path.exists(rew_path) else []
     terminal = set(prism_labels(prefix).get(TERMINAL_LABEL, [])) if os.path.exists(prefix + ".lab") else set()
     n = max([max(s, c) for s, _, c, _ in tra], default=-1) + 1
-    choices: dict[tuple[int, int], dict[int, object]] = {}
+    choices: dict[tuple[int, int], dict[int, Any]] = {}
     for s, k, c, p in tra:
         row = choices.setdefault((s, k), {})
         if c in row:
@@ -484,7 +485,7 @@ def read_prism(prefix, exact: bool | None = None) -> MDP:
     for s, k, c, _ in trew:
         if c not in choices.get((s, k), {}):
             raise FileFormatError(f"{rew_path}: reward for a missing transition {s} {k} {c}")
-    rew: dict[tuple[int, int], object] = {}
+    rew: dict[tuple[int, int], Any] = {}
     for s, k, c, r in trew:
         rew[(s, k)] = rew.get((s, k), 0) + choices[(s, k)][c] * r
     for s in terminal:
@@ -542,7 +543,7 @@ def to_networkx(M: MDP) -> nx.DiGraph:
         G.add_edge(("s", int(M.psi[j])), ("a", j))
         lo, hi = M.T.indptr[j], M.T.indptr[j + 1]
         for idx in range(lo, hi):
-            e = dict(probability=float(M.T.data[idx]))
+            e: dict[str, object] = dict(probability=float(M.T.data[idx]))
             if M.is_exact:
                 e["probability_exact"] = str(Fraction(int(M.T_num[idx]), int(M.T_den[j])))
             G.add_edge(("a", j), ("s", int(M.T.indices[idx])), **e)
@@ -574,10 +575,10 @@ def from_networkx(G: nx.DiGraph) -> MDP:
                 exact = False
             row[v[1]] = d.get("probability_exact") if exact else d["probability"]
         rows.append(row)
-    sl = [G.nodes[("s", i)].get("label") for i in range(n)]
-    al = [G.nodes[("a", j)].get("label") for j in range(na)]
-    sl = None if all(x is None for x in sl) else sl
-    al = None if all(x is None for x in al) else al
+    sl_list = [G.nodes[("s", i)].get("label") for i in range(n)]
+    al_list = [G.nodes[("a", j)].get("label") for j in range(na)]
+    sl = None if all(x is None for x in sl_list) else sl_list
+    al = None if all(x is None for x in al_list) else al_list
     if exact:
         rows_f = []
         for j, r in enumerate(rows):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -131,7 +132,7 @@ def reuse(zigzag: ZigZag, known: Mapping, gamma, *, exact: bool = False,
             scratch[i] = int(res.backups)
     policy, owner = stitched_policy(zigzag, pis)
     done = sum(int(r.backups) for r in solved.values())
-    total = None if any(v is None for v in scratch.values()) else sum(scratch.values())
+    total = None if any(v is None for v in scratch.values()) else sum(int(v or 0) for v in scratch.values())
     return ReuseResult(policy, owner, pis, solved, reused, done, total,
                        None if total is None else total - done, scratch)
 
@@ -169,9 +170,9 @@ def _grid_reach(n: int = 3, p: str = "3/4") -> MDP:
             continue
         for name, (dr, dc) in (("N", (-1, 0)), ("E", (0, 1)), ("S", (1, 0)), ("W", (0, -1))):
             t = (min(max(r + dr, 0), n - 1), min(max(c + dc, 0), n - 1))
-            row = {t: p} if t != (r, c) else {(r, c): 1}
+            row: dict = {t: p} if t != (r, c) else {(r, c): 1}
             if t != (r, c):
-                q = 1 - __import__("fractions").Fraction(p)
+                q = 1 - Fraction(p)
                 row[(r, c)] = str(q)
             acts[f"{name}@{r},{c}"] = {"state": (r, c), "T": row, "R": 0}
     return MDP.from_dict({"states": states, "actions": acts})
@@ -198,10 +199,12 @@ def _glue(left: MDP, left_state, right: MDP, right_state) -> tuple[Morphism, Mor
     inclusion into ``right`` at ``right_state``'s "wait"."""
     from .subprocess import subprocess
 
-    n_left = subprocess(left, [left.state_labels.index(left_state)])
-    s = right.state_labels.index(right_state)
-    a = next(int(a) for a in right.actions_at(s) if str(right.action_labels[a]).startswith("wait"))
-    return n_left, Morphism(n_left.source, right, [s], [a])
+    left_labels, right_labels = left.state_labels or (), right.state_labels or ()
+    n_left = subprocess(left, [left_labels.index(left_state)])
+    s = right_labels.index(right_state)
+    names = right.action_labels or ()
+    a = next(int(a) for a in right.actions_at(s) if str(names[a]).startswith("wait"))
+    return n_left, Morphism(n_left.source, right, np.array([s]), np.array([a]))
 
 
 def example_tasks(n: int = 3, lift_height: int = 3, place_length: int = 3):
@@ -219,6 +222,6 @@ def example_tasks(n: int = 3, lift_height: int = 3, place_length: int = 3):
     place = _line_task("p", place_length, 2, 4)
     goal = (n - 1, n - 1)
     lift_zz = ZigZag([reach, lift], [_glue(reach, goal, lift, "h0")])
-    raised = lift.state_labels[-1]
+    raised = (lift.state_labels or ())[-1]
     stack_zz = ZigZag([reach, lift, place], [_glue(reach, goal, lift, "h0"), _glue(lift, raised, place, "p0")])
     return reach, lift, place, lift_zz, stack_zz

@@ -355,13 +355,13 @@ def optimal_actions(M, Q, atol: float = OPTIMAL_ATOL) -> np.ndarray:
     Q = np.asarray(Q)
     if Q.shape != (M.n_actions,):
         raise SolverError(f"Q has shape {Q.shape}, expected one value per action ({M.n_actions},)")
-    if Q.dtype == object:
-        best = {}
-        for a, s in enumerate(M.psi.tolist()):
-            if s not in best or Q[a] > best[s]:
-                best[s] = Q[a]
-        return np.array([abs(Q[a] - best[s]) <= atol for a, s in enumerate(M.psi.tolist())],
-                        dtype=bool)
+    if Q.dtype == object:  # exact: the same segmented max, over Fractions
+        if M.n_actions == 0:
+            return np.zeros(0, dtype=bool)
+        has = M.action_counts > 0
+        best = np.empty(M.n_states, dtype=object)
+        best[has] = np.maximum.reduceat(Q[M.action_order], M.action_starts[:-1][has])
+        return np.asarray(abs(Q - best[M.psi]) <= atol, dtype=bool)
     p = _prep(M)
     Qf = Q.astype(np.float64)
     Qs = Qf if p.order is None else Qf[p.order]
@@ -537,7 +537,8 @@ def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int 
     tmp = np.empty(nh)
     prev_pol = None
     inv_cache: list = []
-    P = r = None
+    P: sp.csr_array | None = None
+    r: np.ndarray = np.zeros(0)  # the policy's rewards, set with P
     while True:
         _matvec(p.T, V, Qs)
         Qs *= g
@@ -556,6 +557,7 @@ def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int 
             break
         # greedy policy (positions in sorted action order)
         pos = _greedy_pos(p, Qs, BV, inv_cache)
+        changed: np.ndarray | None
         if prev_pol is not None:
             changed = np.flatnonzero(pos != prev_pol)
             frac = len(changed) / max(nh, 1)
@@ -567,7 +569,7 @@ def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int 
             continue  # policy still changing a lot: plain value iteration sweep
         if P is None:
             P, r = _policy_rows(p, pos)
-        elif len(changed) and not _patch_rows(p, P, r, changed, pos[changed]):
+        elif changed is not None and len(changed) and not _patch_rows(p, P, r, changed, pos[changed]):
             P, r = _policy_rows(p, pos)
         # policy sweeps (terminal entries of V stay 0)
         goal = max(tol / 2.0, inner_ratio * width)

@@ -116,3 +116,22 @@ def test_evaluate_solves_the_policy_system(M, g, data):
                                       for j, c in zip(M.T.indices[lo:hi], M.T_num[lo:hi]))
         assert v[s] == rhs
         assert r.Q[a] == rhs
+
+
+@SETTINGS
+@given(exact_mdps(max_states=7, max_actions=3), gammas)
+def test_result_does_not_depend_on_the_float_solver(M, g):
+    """SuperLU, SCC blocks + deflated Neumann, GMRES: the float solve is only a candidate,
+    so the exact values, Q and policy are the same whichever is used."""
+    from catmdp import exact_solve as es
+
+    ref = policy_iteration_exact(M, g)
+    saved = es._SPLU_MAX, es._SMALL_CANDIDATE
+    es._SPLU_MAX, es._SMALL_CANDIDATE = 0, 0
+    try:
+        r = policy_iteration_exact(M, g)
+    finally:
+        es._SPLU_MAX, es._SMALL_CANDIDATE = saved
+    assert list(r.values) == list(ref.values)
+    assert list(r.Q) == list(ref.Q)
+    assert list(r.policy) == list(ref.policy)

@@ -177,3 +177,120 @@ def test_random_mdp_matches_flint_dense():
     b = flint.fmpq_mat([[q(M.R_exact[int(r.policy[s])])] for s in range(n)])
     X = A.solve(b)
     assert [F(int(X[i, 0].p), int(X[i, 0].q)) for i in range(n)] == list(r.values)
+
+
+# ------------------------------------------------ large-system paths (issue 8)
+
+
+def _random_exact(n, seed, k=3, succ=5, terminal=0):
+    rng = np.random.default_rng(seed)
+    psi = np.repeat(np.arange(n), k)
+    nA = n * k
+    counts = np.zeros((nA, n), dtype=np.int64)
+    for a in range(nA):
+        counts[a, rng.choice(n, size=succ, replace=False)] = rng.integers(1, 2**10, succ)
+    R = [F(int(x), 16) for x in rng.integers(0, 160, nA)]
+    M = MDP.from_counts(n, psi, sp.csr_array(counts), R)
+    if terminal:  # a few states without actions (their mass leaves the policy system)
+        keep = np.flatnonzero(~np.isin(psi, np.arange(terminal)))
+        M = MDP.from_counts(n, psi[keep], sp.csr_array(counts[keep]), [R[a] for a in keep])
+    return M
+
+
+def _glued(n=60, glue=6):
+    """Two random components glued along `glue` states (a near-decomposable composite)."""
+    from catmdp import ZigZag
+    from catmdp.morphism import Morphism
+    from catmdp.subprocess import subprocess as sub
+
+    M0, M1 = _random_exact(n, 1), _random_exact(n, 2)
+    left = sub(M0, np.arange(n - glue, n))
+    assert left.source.n_actions == 0
+    return ZigZag([M0, M1], [(left, Morphism(left.source, M1, np.arange(glue), []))])
+
+
+@pytest.mark.parametrize("case", ["random", "terminal", "glued"])
+def test_deflated_neumann_path_matches_direct(monkeypatch, case):
+    """The large-system float solver (SCC blocks, deflated Neumann) gives the same exact
+    result as the SuperLU path; the float side is only a candidate either way."""
+    from catmdp import exact_solve as es
+
+    if case == "glued":
+        M = _glued().composite().apex
+    else:
+        M = _random_exact(80, 7, terminal=5 if case == "terminal" else 0)
+    g = F(19, 20)
+    ref = policy_iteration_exact(M, g)
+    monkeypatch.setattr(es, "_SPLU_MAX", 4)
+    monkeypatch.setattr(es, "_SMALL_CANDIDATE", 4)
+    pol = es._float_candidate(M, g)
+    sysm = es._System(M, pol, g)
+    fs = es._FloatSolver(sysm.A, sysm.scale, float(g))
+    assert fs.lu is None and fs.blocks is not None
+    stats = {}
+    n_sys, D = es._solve_system(sysm, stats)
+    assert stats.get("neumann_iterations", 0) > 0 and "fallback" not in stats
+    assert stats["neumann_fallbacks"] == 0
+    r = policy_iteration_exact(M, g)
+    assert list(r.values) == list(ref.values) and list(r.policy) == list(ref.policy)
+    assert list(r.Q) == list(ref.Q)
+    assert certify_optimal(M, r.values, g)[0]
+
+
+def test_incremental_ratrecon_matches_plain():
+    import random
+
+    from catmdp.exact_solve import _ratrecon
+
+    rnd = random.Random(5)
+    for _ in range(150):
+        B = rnd.randint(2, 200)
+        c = rnd.getrandbits(B) | 1
+        a = rnd.getrandbits(B + 3)
+        state = {}
+        for M in range(8, 4 * B + 80, rnd.randint(3, 40)):
+            X = (a << M) // c + rnd.randint(-3, 3)
+            plain = _ratrecon(X, M, 4)
+            assert _ratrecon(X, M, 4, state) == plain
+            if plain and 16 * c * c <= 2**M:
+                assert F(*plain) == F(a, c)
+                break
+        # with a margin, a spurious early hit needs a partial quotient >= 2^margin
+        r = _ratrecon((a << 64) // c, 64, 2, None, margin=64)
+        assert r is None or F(*r) == F(a, c)
+
+
+def test_exact_q_and_gap_helpers():
+    from catmdp.exact_solve import _exact_q, _max_gap
+
+    M = _random_exact(12, 3)
+    v = np.empty(M.n_states, dtype=object)
+    v[:] = [F(i * 7 + 1, 3 + i) for i in range(M.n_states)]
+    Q = _exact_q(M, v, F(2, 3))
+    for a in range(M.n_actions):
+        lo, hi = M.T.indptr[a], M.T.indptr[a + 1]
+        ref = M.R_exact[a] + F(2, 3) * sum(F(int(c), int(M.T_den[a])) * v[j]
+                                           for j, c in zip(M.T.indices[lo:hi], M.T_num[lo:hi]))
+        assert Q[a] == ref
+    b = v.copy()
+    b[4] -= F(1, 10**30)
+    b[7] -= F(5, 3)
+    assert _max_gap(v, b) == (F(5, 3), 7)
+    assert _max_gap(v, v) == (F(0), 0)
+    assert _max_gap(v[:0], v[:0]) == (F(0), -1)
+
+
+def test_theorem3_argmax_fast_path_matches_reduceat():
+    from catmdp import theorem3 as t3
+
+    M = _random_exact(10, 4)
+    rng = np.random.default_rng(0)
+    Q = np.empty(M.n_actions, dtype=object)
+    eps = F(1, 2**90)  # ties and near-ties below float resolution
+    Q[:] = [F(int(x), 4) + (eps if y == 1 else 0) for x, y in zip(rng.integers(0, 3, M.n_actions),
+                                                                  rng.integers(0, 3, M.n_actions))]
+    fast = t3.argmax_mask(M, Q, 0)
+    order, starts = M.action_order, M.action_starts
+    best = np.empty(M.n_states, dtype=object)
+    best[:] = np.maximum.reduceat(Q[order], starts[:-1])
+    assert list(fast) == list(np.asarray(Q >= best[M.psi], dtype=bool))
