@@ -224,7 +224,7 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--gamma", default="9/10")
     v.add_argument("--float", action="store_true", help="float mode (default: exact)")
     v.add_argument("--laws", action="store_true")
-    v.add_argument("--cases", type=int, default=100)
+    v.add_argument("--cases", type=int, default=500, help="generated cases per law")
     v.add_argument("--seed", type=int, default=0)
     m = sub.add_parser("minimize", help="minimal quotient (bisimulation) of an MDP")
     m.add_argument("mdp")

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from .mdp import MDP, pushforward
 from .morphism import Morphism
-from .subprocess import closed_actions, inclusion, subprocess
+from .subprocess import closed_actions, factor, inclusion, puncture, subprocess
 from .zigzag import ZigZag
 
 REWARDS = (0, 1, 2, Fraction(1, 2), -1)
@@ -228,13 +228,26 @@ def spans(draw, injective: bool = False):
 def zigzags(draw, max_components: int = 3, forward_moving: bool | None = None,
             max_states: int = 4) -> ZigZag:
     """A zig-zag M_0 <- N_0 -> M_1 <- ... -> M_n; each M_{i+1} extends N_i (optionally
-    quotiented); ``forward_moving=True`` makes every N_i full in M_i."""
+    quotiented).  ``forward_moving=True`` makes every N_i full in M_i by puncturing M_i
+    (removing the actions that leave N_i), with N_i chosen away from N_{i-1}'s image so
+    that N_{i-1} -> M_i still factors through the punctured M_i."""
     k = draw(st.integers(1, max_components))
     comps = [draw(mdps(min_states=1, max_states=max_states, max_actions=6))]
-    ifs = []
+    ifs: list[tuple[Morphism, Morphism]] = []
     fm = draw(st.booleans()) if forward_moving is None else forward_moving
     for _ in range(k - 1):
-        left = draw(subprocesses(comps[-1], full=fm))
+        M = comps[-1]
+        if fm:
+            mask = np.array(draw(st.lists(st.booleans(), min_size=M.n_states, max_size=M.n_states)),
+                            dtype=bool)
+            if ifs:
+                mask[ifs[-1][1].f] = False
+            left, incl = puncture(M, subprocess(M, mask))
+            if ifs:
+                ifs[-1] = (ifs[-1][0], factor(ifs[-1][1], incl))
+            comps[-1] = incl.source
+        else:
+            left = draw(subprocesses(M))
         right = draw(extension_of(left.source)) if draw(st.booleans()) else draw(morphism_from(left.source))
         comps.append(right.target)
         ifs.append((left, right))

@@ -256,7 +256,7 @@ def counterexample() -> ZigZag:
     return ZigZag([M0, M1], [(n0, Morphism(n0.source, M1, [0], []))])
 
 
-GAMMA = Fraction(1, 2)
+GAMMA = Fraction(9, 10)
 """Discount used by the Theorem 3 laws (exact)."""
 
 
