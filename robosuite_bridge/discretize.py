@@ -1,0 +1,310 @@
+"""Discretizers: continuous robosuite features -> finite cells, discrete actions -> commands.
+
+Plain frozen dataclasses, no simulator needed.  A :class:`Grid` is a product of 1-D
+nonuniform bins given by interior edges (each axis has ``len(edges) + 1`` cells, the
+outer two unbounded); a value ``x`` falls in bin ``searchsorted(edges, x, "right")``,
+i.e. bins are half-open ``[e_i, e_{i+1})``.  Cells are numbered in C order over the axes.
+
+Feature vectors (one row per sample, see ``FEATURES``) are built by
+``robosuite_bridge.env.LiftEnv.feature_vector``: hand xyz, cube xyz, gripper width,
+gripper command, table height.  The two sub-task discretizations of the paper:
+
+- :class:`ReachDiscretizer` (M_r): the hand-cube offset ``p_r - p_o`` (the paper's
+  state [p_r, p_o] reduced to the offset, which is what the reach dynamics and reward
+  depend on); actions are hand displacements along one axis at two magnitudes; the
+  goal (subprocess ``reached``) is the central cell, the box |offset_i| < 1 cm.
+- :class:`LiftDiscretizer` (M_l): object height above the table, hand height relative
+  to the object (together a linear reparametrization of the paper's [z_r, z_o]),
+  gripper width, and the gripper's accumulated command (added: width alone is not
+  Markov, see docs/robosuite.md); actions are {up, hold, down} x {open, close}, x/y held
+  (servoed to the lift-start position).
+
+Defaults were chosen by measurement (docs/robosuite.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["FEATURES", "Grid", "LiftDiscretizer", "ReachDiscretizer", "feature_index"]
+
+FEATURES = ("hand_x", "hand_y", "hand_z", "cube_x", "cube_y", "cube_z", "width", "grip_cmd", "table_z",
+            "hand_vx", "hand_vy", "hand_vz")
+
+
+def feature_index(name: str) -> int:
+    return FEATURES.index(name)
+
+
+HAND = slice(0, 3)
+CUBE = slice(3, 6)
+W, CMD, TABLE = 6, 7, 8
+VEL = slice(9, 12)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Product of nonuniform 1-D bins; ``edges[i]`` are axis i's increasing interior edges."""
+
+    edges: tuple[tuple[float, ...], ...]
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        for i, e in enumerate(self.edges):
+            if any(b <= a for a, b in zip(e, e[1:])):
+                raise ValueError(f"axis {i}: edges must be strictly increasing, got {e}")
+        if self.names and len(self.names) != len(self.edges):
+            raise ValueError("one name per axis")
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(e) + 1 for e in self.edges)
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod(self.shape))
+
+    def bins(self, X) -> np.ndarray:
+        """Per-axis bin indices, shape (n, n_axes), for points X of shape (n, n_axes)."""
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        if X.shape[1] != len(self.edges):
+            raise ValueError(f"points have {X.shape[1]} coordinates, grid has {len(self.edges)} axes")
+        return np.stack([np.searchsorted(np.asarray(e, dtype=np.float64), X[:, i], side="right")
+                         for i, e in enumerate(self.edges)], axis=1).astype(np.int64)
+
+    def cells(self, X) -> np.ndarray:
+        """Cell index of each point (C order over the axes)."""
+        b = self.bins(X)
+        return np.ravel_multi_index(tuple(b.T), self.shape).astype(np.int64)
+
+    def unravel(self, cells) -> np.ndarray:
+        return np.stack(np.unravel_index(np.asarray(cells, dtype=np.int64), self.shape), axis=1)
+
+    def bounds(self, cell: int) -> list[tuple[float, float]]:
+        """The box [lo, hi) of a cell, axis by axis (infinite outer bins)."""
+        out = []
+        for i, b in enumerate(self.unravel([cell])[0]):
+            e = (-np.inf, *self.edges[i], np.inf)
+            out.append((float(e[b]), float(e[b + 1])))
+        return out
+
+    def center(self, cells) -> np.ndarray:
+        """A representative point per cell: the bin midpoint, or for an outer bin the
+        edge moved outward by the neighbouring bin width (used by nominal priors)."""
+        b = self.unravel(cells)
+        out = np.empty(b.shape, dtype=np.float64)
+        for i, e in enumerate(self.edges):
+            e = np.asarray(e, dtype=np.float64)
+            w_lo = e[1] - e[0] if len(e) > 1 else 0.01
+            w_hi = e[-1] - e[-2] if len(e) > 1 else 0.01
+            ext = np.concatenate([[e[0] - w_lo], e, [e[-1] + w_hi]])
+            out[:, i] = 0.5 * (ext[b[:, i]] + ext[b[:, i] + 1])
+        return out
+
+    def label(self, cell: int) -> str:
+        parts = []
+        for i, (lo, hi) in enumerate(self.bounds(cell)):
+            n = self.names[i] if self.names else f"x{i}"
+            parts.append(f"{n}[{lo:g},{hi:g})")
+        return " ".join(parts)
+
+
+_XY = (-0.10, -0.05, -0.03, -0.02, -0.01, 0.01, 0.02, 0.03, 0.05, 0.10)
+_Z = (-0.02, -0.01, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.17)
+
+
+@dataclass(frozen=True)
+class ReachDiscretizer:
+    """M_r: cells over the hand-cube offset d = p_r - p_o (m); actions move the hand.
+
+    ``moves`` are the discrete actions as 3-D commands in robosuite's normalized units
+    (1.0 = 5 cm target displacement; measured actual motion is ~2 cm per 0.1 s step at
+    1.0 and ~0.7 cm at 0.3); the gripper is commanded open (-1) throughout.  The goal
+    cell is the one containing offset 0; with the default edges it is the box
+    |d_i| < 1 cm (contains the paper's ball ||d|| < 1 cm; see docs for why a box).
+    ``task_reward`` is added when a transition enters the goal (the paper's r_task).
+    """
+
+    edges_xy: tuple[float, ...] = _XY
+    edges_z: tuple[float, ...] = _Z
+    magnitudes: tuple[float, ...] = (1.0, 0.3)
+    gripper: float = -1.0
+    task_reward: float = 10.0
+    nominal_gain: float = 0.04
+    """Prior (exploration only): expected offset change per unit command, m (measured ~0.02-0.04)."""
+    speed_edges: tuple[float, ...] = ()
+    """Optional 4th axis: hand speed ||v|| (m/s) bins; the goal then also needs the lowest bin
+    (the arm's velocity is hidden state of the OSC dynamics; see docs)."""
+    include_stay: bool = False
+    """Add the action 'stay' (zero displacement: the controller brakes)."""
+    nominal_speed: float = 0.2
+    """Prior (exploration only): speed after a step, m/s per unit command (measured 0.22)."""
+
+    @property
+    def grid(self) -> Grid:
+        if self.speed_edges:
+            return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.speed_edges),
+                        ("dx", "dy", "dz", "speed"))
+        return Grid((self.edges_xy, self.edges_xy, self.edges_z), ("dx", "dy", "dz"))
+
+    @property
+    def n_cells(self) -> int:
+        return self.grid.n_cells
+
+    @property
+    def moves(self) -> np.ndarray:
+        out = []
+        for m in self.magnitudes:
+            for axis in range(3):
+                for sign in (1.0, -1.0):
+                    v = np.zeros(3)
+                    v[axis] = sign * m
+                    out.append(v)
+        if self.include_stay:
+            out.append(np.zeros(3))
+        return np.asarray(out)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.moves)
+
+    def action_name(self, a: int) -> str:
+        v = self.moves[a]
+        if not np.any(v):
+            return "stay"
+        axis = int(np.flatnonzero(v)[0])
+        return f"{'+' if v[axis] > 0 else '-'}{'xyz'[axis]}*{abs(v[axis]):g}"
+
+    def command(self, a: int) -> np.ndarray:
+        """The 4-D robosuite action for discrete action a."""
+        return np.concatenate([self.moves[int(a)], [self.gripper]])
+
+    def offset(self, F) -> np.ndarray:
+        F = np.atleast_2d(F)
+        return F[:, HAND] - F[:, CUBE]
+
+    def state(self, F) -> np.ndarray:
+        """The continuous reach state: the offset, plus the hand speed if ``speed_edges``."""
+        F = np.atleast_2d(F)
+        if not self.speed_edges:
+            return self.offset(F)
+        if F.shape[1] < 12:
+            raise ValueError("speed_edges needs feature vectors with hand velocity (12 columns)")
+        return np.column_stack([self.offset(F), np.linalg.norm(F[:, VEL], axis=1)])
+
+    def cells(self, F) -> np.ndarray:
+        return self.grid.cells(self.state(F))
+
+    @property
+    def goal_cell(self) -> int:
+        return int(self.grid.cells(np.zeros((1, 4 if self.speed_edges else 3)))[0])
+
+    def is_goal(self, F) -> np.ndarray:
+        return self.cells(F) == self.goal_cell
+
+    def reward(self, F, F2) -> np.ndarray:
+        """||p_r - p_o|| - ||p_r' - p_o'|| plus ``task_reward`` on entering the goal."""
+        d0 = np.linalg.norm(self.offset(F), axis=1)
+        d1 = np.linalg.norm(self.offset(F2), axis=1)
+        return d0 - d1 + self.task_reward * self.is_goal(F2)
+
+
+@dataclass(frozen=True)
+class LiftDiscretizer:
+    """M_l: cells over (z_o - z_table, z_r - z_o, w, gripper command).
+
+    Object-height edges include 0.04 so robosuite's success (cube centre > table +
+    0.04) is a union of cells; the relative-height edges include +-1 cm so that every
+    ``reached`` state (|d_z| < 1 cm) lands in one relative-height bin; width and
+    command edges separate open / closing / holding (measured widths: open 0.080,
+    holding the cube ~0.047, closed empty ~0).  Actions: {up, hold, down} x {open,
+    close} with x, y held at the lift-start position by a servo (``xy_hold_gain``; 0 for
+    commanding 0).  ``task_reward`` is added on success.
+    """
+
+    edges_zo: tuple[float, ...] = (0.012, 0.026, 0.032, 0.04, 0.06, 0.10)
+    edges_dz: tuple[float, ...] = (-0.02, -0.01, 0.01, 0.02, 0.04, 0.08)
+    edges_w: tuple[float, ...] = (0.03, 0.044, 0.055, 0.07)
+    edges_cmd: tuple[float, ...] = (-0.75, -0.25, 0.25, 0.75)
+    z_moves: tuple[float, ...] = (1.0, 0.0, -1.0)
+    grip_moves: tuple[float, ...] = (-1.0, 1.0)
+    task_reward: float = 10.0
+    use_grip_cmd: bool = True
+    xy_hold_gain: float = 2.0
+    """0: x, y commanded 0 (robosuite's OSC then re-targets the current position each
+    step, and the hand was measured to drift up to 3.2 cm in 15 lift steps); > 0: x, y
+    servo to the hand position at the start of the lift phase, command =
+    clip(gain * (xy_hold - xy) / 0.05, -1, 1) (drift measured <= 3 mm with gain 2)."""
+
+    @property
+    def grid(self) -> Grid:
+        e = [self.edges_zo, self.edges_dz, self.edges_w]
+        names = ["zo", "zr-zo", "w"]
+        if self.use_grip_cmd:
+            e.append(self.edges_cmd)
+            names.append("cmd")
+        return Grid(tuple(e), tuple(names))
+
+    @property
+    def n_cells(self) -> int:
+        return self.grid.n_cells
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.z_moves) * len(self.grip_moves)
+
+    def _split(self, a: int) -> tuple[float, float]:
+        return self.z_moves[a // len(self.grip_moves)], self.grip_moves[a % len(self.grip_moves)]
+
+    def action_name(self, a: int) -> str:
+        z, g = self._split(int(a))
+        return f"{'up' if z > 0 else 'down' if z < 0 else 'hold'}{abs(z):g}/{'close' if g > 0 else 'open'}"
+
+    def command(self, a: int, F=None, hold_xy=None) -> np.ndarray:
+        """The robosuite action: z move and gripper of action a; x, y held (see
+        ``xy_hold_gain``; needs the current features F and the hold point)."""
+        z, g = self._split(int(a))
+        cmd = np.array([0.0, 0.0, z, g])
+        if self.xy_hold_gain > 0 and F is not None and hold_xy is not None:
+            err = np.asarray(hold_xy, dtype=np.float64)[:2] - np.asarray(F, dtype=np.float64)[:2]
+            cmd[:2] = np.clip(self.xy_hold_gain * err / 0.05, -1.0, 1.0)
+        return cmd
+
+    def features(self, F) -> np.ndarray:
+        F = np.atleast_2d(F)
+        cols = [F[:, 5] - F[:, TABLE], F[:, 2] - F[:, 5], F[:, W]]
+        if self.use_grip_cmd:
+            cols.append(F[:, CMD])
+        return np.stack(cols, axis=1)
+
+    def cells(self, F) -> np.ndarray:
+        return self.grid.cells(self.features(F))
+
+    def reward(self, F, F2, success2=None) -> np.ndarray:
+        """(|z_r - z_o| - |z_r' - z_o'|) + (z_r' - z_r), plus ``task_reward`` on success."""
+        F, F2 = np.atleast_2d(F), np.atleast_2d(F2)
+        r = np.abs(F[:, 2] - F[:, 5]) - np.abs(F2[:, 2] - F2[:, 5]) + (F2[:, 2] - F[:, 2])
+        if success2 is None:
+            success2 = self.is_success(F2)
+        return r + self.task_reward * np.asarray(success2, dtype=np.float64)
+
+    def is_success(self, F) -> np.ndarray:
+        """robosuite Lift's check: cube centre above table + 0.04 (same formula)."""
+        F = np.atleast_2d(F)
+        return F[:, 5] > F[:, TABLE] + 0.04
+
+    def interface_cell(self, cube_half: float = 0.021, width_open: float = 0.08) -> int:
+        """The lift cell of every ``reached`` state: cube resting on the table, hand at the
+        cube's height (|d_z| < 1 cm), gripper fully open, command -1."""
+        x = [cube_half, 0.0, width_open] + ([-1.0] if self.use_grip_cmd else [])
+        return int(self.grid.cells(np.asarray([x]))[0])
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """All discretization choices of one study (both sub-task MDPs)."""
+
+    reach: ReachDiscretizer = field(default_factory=ReachDiscretizer)
+    lift: LiftDiscretizer = field(default_factory=LiftDiscretizer)

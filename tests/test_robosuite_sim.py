@@ -1,0 +1,66 @@
+"""Simulator smoke test (a few hundred robosuite steps, well under 2 minutes)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.sim
+
+robosuite = pytest.importorskip("robosuite")
+
+
+@pytest.fixture(scope="module")
+def env():
+    from robosuite_bridge.env import EnvConfig, LiftEnv
+
+    e = LiftEnv(EnvConfig(env_seed=0))
+    yield e
+    e.close()
+
+
+def test_features_actions_and_exact_restore(env):
+    from robosuite_bridge.discretize import LiftDiscretizer, ReachDiscretizer
+
+    assert env.action_dim == 4
+    env.reset([0, 0])
+    F = env.feature_vector()
+    assert F.shape == (12,) and F[8] == pytest.approx(0.8)
+    assert np.linalg.norm(F[9:]) < 0.05  # the hand is (nearly) at rest after a reset
+    assert 0.0 < F[2] - F[5] < 0.25  # hand starts above the cube
+    R, L = ReachDiscretizer(), LiftDiscretizer()
+    for a in (0, 4, 5):
+        env.step(R.command(a))
+    # the velocity columns are the grip site's linear velocity: ~0.1-0.2 m/s after full moves
+    assert 0.05 < np.linalg.norm(env.feature_vector()[9:]) < 0.4
+    snap = env.snapshot()
+    cmd = np.array([0.3, -0.2, -0.5, 1.0])
+    env.step(cmd)
+    a_state, a_feat = env.env.sim.get_state().flatten().copy(), env.feature_vector()
+    env.restore(snap)
+    env.step(cmd)
+    # the physics state and our features (read from the sim, not from observables) are bit-identical
+    np.testing.assert_array_equal(env.env.sim.get_state().flatten(), a_state)
+    np.testing.assert_array_equal(env.feature_vector(), a_feat)
+    assert env.success() == bool(L.is_success(env.feature_vector())[0])
+
+
+def test_short_study_builds_checked_models_and_evaluates(env, tmp_path):
+    import catmdp
+
+    if not hasattr(catmdp, "ZigZag"):
+        pytest.skip("catmdp.ZigZag not available yet")
+    from robosuite_bridge.loop import StudyConfig, run_seed
+    from robosuite_bridge.model import build_models
+    from robosuite_bridge.samples import SampleStore
+
+    cfg = StudyConfig(eval_every=250, eval_episodes=2, reach_horizon=40, lift_horizon=15)
+    s0 = env.steps
+    rows = run_seed(0, 250, tmp_path, cfg, progress=False, env=env)
+    assert rows and int(rows[-1]["train_steps"]) >= 250
+    data, n_ep, resets = SampleStore(tmp_path / "seed_0" / "samples").load_all()
+    assert len(data) == int(rows[-1]["train_steps"]) and resets == n_ep
+    assert env.steps - s0 == len(data) + int(rows[-1]["eval_steps"])
+    m = build_models(data, cfg.reach, cfg.lift)
+    m.check()
+    assert m.reach.n_actions > 0
