@@ -37,15 +37,23 @@ def _read_mdp(spec: str):
         return MDP.from_dict(json.loads(p.read_text()))
     if p.suffix in (".tra", ".lab", ".trew", ".srew") or (not p.exists() and Path(spec + ".tra").exists()):
         return io.read_prism(str(p.with_suffix("")) if p.suffix else spec)
-    return io.load(spec, kind="mdp")
+    return io.load(spec, kind="MDP")
 
 
 def _write_mdp(M, spec: str) -> None:
     from . import io
     p = Path(spec)
     if p.suffix == ".json":
+        import dataclasses
         import json
-        p.write_text(json.dumps(M.to_dict(), indent=1, default=str))
+
+        def plain(labels):  # JSON keys must be strings or numbers: composite labels become text
+            if labels is None or all(isinstance(x, (str, int)) for x in labels):
+                return labels
+            return tuple(str(x) for x in labels)
+
+        M = dataclasses.replace(M, state_labels=plain(M.state_labels), action_labels=plain(M.action_labels))
+        p.write_text(json.dumps(M.to_dict(), indent=1))
     elif p.suffix == ".tra":
         io.write_prism(M, str(p.with_suffix("")))
     elif p.suffix == ".npz":
@@ -67,7 +75,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_check(args) -> int:
-    m = _load(args.morphism, kind="morphism")
+    m = _load(args.morphism, kind="Morphism")
     vs = m.violations(atol=args.atol)
     print(f"{m!r}")
     for v in vs[: args.show]:
@@ -90,7 +98,7 @@ def cmd_check(args) -> int:
 def cmd_pushout(args) -> int:
     from . import io
     from .colimit import pushout
-    m1, m2 = _load(args.m1, kind="morphism"), _load(args.m2, kind="morphism")
+    m1, m2 = _load(args.m1, kind="Morphism"), _load(args.m2, kind="Morphism")
     po = pushout(m1, m2)
     a, b = po.legs
     print(f"pushout apex: {po.apex!r}")
@@ -152,7 +160,7 @@ def cmd_verify(args) -> int:
     from .theorem3 import check_theorem3, counterexample
     exact = not args.float
     if args.zigzag:
-        examples = [(args.zigzag, _load(args.zigzag, kind="zigzag"))]
+        examples = [(args.zigzag, _load(args.zigzag, kind="ZigZag"))]
     else:
         from .demo import lift_zigzag
         examples = [("built-in: Lift (reach <- reached -> lift)", lift_zigzag()),
@@ -186,11 +194,6 @@ def cmd_convert(args) -> int:
     _write_mdp(M, args.output)
     print(f"{M!r} written to {args.output}")
     return OK
-
-
-def cmd_robosuite(args) -> int:
-    from robosuite_bridge.cli import main as robo_main
-    return int(robo_main(args.rest) or 0)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -232,18 +235,19 @@ def parser() -> argparse.ArgumentParser:
     cv = sub.add_parser("convert", help="convert between .npz, .json, PRISM (.tra) and gym:ENV_ID")
     cv.add_argument("input")
     cv.add_argument("output")
-    r = sub.add_parser("robosuite", help="discretized robosuite studies (see robosuite_bridge)",
-                       add_help=False)
-    r.add_argument("rest", nargs=argparse.REMAINDER)
+    sub.add_parser("robosuite", help="discretized robosuite studies: catmdp robosuite --help")
     return p
 
 
 COMMANDS = {"demo": cmd_demo, "check": cmd_check, "pushout": cmd_pushout, "solve": cmd_solve,
-            "verify": cmd_verify, "minimize": cmd_minimize, "convert": cmd_convert,
-            "robosuite": cmd_robosuite}
+            "verify": cmd_verify, "minimize": cmd_minimize, "convert": cmd_convert}
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["robosuite"]:  # the bridge parses its own arguments (and --help)
+        from robosuite_bridge.cli import main as robo_main
+        return int(robo_main(argv[1:]) or 0)
     args = parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
