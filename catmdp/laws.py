@@ -312,6 +312,27 @@ def all_laws() -> list[Law]:
     return CATEGORY_LAWS + THEOREM3_LAWS
 
 
+def violates(law: Law, x) -> bool:
+    """True when the generated case x is a counterexample to the law."""
+    try:
+        law.check(x)
+    except AssertionError:
+        return True
+    return False
+
+
+def find_counterexample(law: Law, max_examples: int = 2000):
+    """The smallest counterexample hypothesis finds (it shrinks the first one), or None."""
+    from hypothesis import find, settings
+    from hypothesis.errors import NoSuchExample
+
+    try:
+        return find(law.strategy, lambda x: violates(law, x),
+                    settings=settings(max_examples=max_examples, database=None, deadline=None))
+    except NoSuchExample:
+        return None
+
+
 @dataclass(frozen=True)
 class LawResult:
     law: Law

@@ -369,6 +369,29 @@ def optimal_actions(M, Q, atol: float = OPTIMAL_ATOL) -> np.ndarray:
     return np.abs(Qf - vmax[M.psi]) <= atol
 
 
+def _bellman(p: _Prep, V: np.ndarray, g: float, Qs: np.ndarray, BV: np.ndarray) -> None:
+    """One Bellman sweep in place: Qs = R + g T V (actions in sorted order), BV = segmented max."""
+    _matvec(p.T, V, Qs)
+    Qs *= g
+    Qs += p.R
+    _segmax(p, Qs, BV)
+
+
+def _corrected(v: np.ndarray, Bv: np.ndarray, g: float, steps) -> tuple[np.ndarray, float, float, float]:
+    """MacQueen correction of one backup Bv of v: (values, guaranteed bound, min D, max D)
+    with D = Bv - v.  For gamma < 1, v* lies in Bv + gamma/(1-gamma) [min D, max D]; for
+    gamma = 1, in v + [min D, max D] * m with m = ``steps()`` the expected steps to the end."""
+    D = Bv - v
+    dmin, dmax = min(float(D.min(initial=0.0)), 0.0), max(float(D.max(initial=0.0)), 0.0)
+    if g < 1.0:
+        c = g / (1.0 - g)
+        return Bv + c * (dmin + dmax) / 2.0, c * (dmax - dmin) / 2.0, dmin, dmax
+    if dmax - dmin <= 0:
+        return v.copy(), 0.0, dmin, dmax
+    m = steps()
+    return v + (dmin + dmax) / 2.0 * m, (dmax - dmin) / 2.0 * float(m.max(initial=0.0)), dmin, dmax
+
+
 def _result(M, p, values, gamma, iterations, residual, bound, method, backups) -> SolveResult:
     Q = M.R + gamma * _matvec(M.T, values)
     pol = greedy(M, Q)
@@ -412,10 +435,7 @@ def value_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int = 100_000,
     BV = np.empty(n)
     it = 0
     while True:
-        _matvec(p.T, V, Qs)
-        Qs *= g
-        Qs += p.R
-        _segmax(p, Qs, BV)
+        _bellman(p, V, g, Qs, BV)
         it += 1
         D = BV - V
         dmin, dmax = float(D.min()), float(D.max())
@@ -540,10 +560,7 @@ def modified_policy_iteration(M, gamma, tol: float = DEFAULT_TOL, max_iter: int 
     P: sp.csr_array | None = None
     r: np.ndarray = np.zeros(0)  # the policy's rewards, set with P
     while True:
-        _matvec(p.T, V, Qs)
-        Qs *= g
-        Qs += p.R
-        _segmax(p, Qs, BV)
+        _bellman(p, V, g, Qs, BV)
         it += 1
         backups += p.nA
         D = BV - V
@@ -793,20 +810,13 @@ def evaluate(M, policy, gamma, tol: float = 1e-10, method: str = "auto",
     Bv = np.zeros(n)
     if k:
         Bv[idx] = r + g * _matvec(Pn, vals[idx])
-    D = Bv - vals
-    dmin, dmax = min(float(D.min(initial=0.0)), 0.0), max(float(D.max(initial=0.0)), 0.0)
-    if g < 1.0:
-        c = g / (1.0 - g)
-        values = Bv + c * (dmin + dmax) / 2.0
-        bound = c * (dmax - dmin) / 2.0
-    else:
-        if dmax - dmin > 0:
-            m = np.zeros(n)
-            m[idx] = spla.spsolve(A.tocsc(), np.ones(k)) if k > 1 else 1.0 / A.toarray()[0, 0]
-            values = vals + (dmin + dmax) / 2.0 * m
-            bound = (dmax - dmin) / 2.0 * float(m.max())
-        else:
-            values, bound = vals, 0.0
+
+    def steps() -> np.ndarray:  # expected steps to termination under the policy (gamma = 1)
+        m = np.zeros(n)
+        m[idx] = spla.spsolve(A.tocsc(), np.ones(k)) if k > 1 else 1.0 / A.toarray()[0, 0]
+        return m
+
+    values, bound, dmin, dmax = _corrected(vals, Bv, g, steps)
     values[~(M.action_counts > 0)] = 0.0
     Q = M.R + g * _matvec(M.T, values)
     return SolveResult(values, Q, pol, 1, max(-dmin, dmax), float(bound), "evaluate",
@@ -853,17 +863,7 @@ def _howard(M, g, warm_start, max_iter, need_bound=True, eval_method="auto") -> 
     if not need_bound:
         return SolveResult(v, Q, pol, it, 0.0, 0.0, "policy_iteration", False, backups, g)
     # guaranteed bound from one full Bellman backup of v
-    BV = vmax
-    D = BV - v
-    dmin, dmax = min(float(D.min(initial=0.0)), 0.0), max(float(D.max(initial=0.0)), 0.0)
-    if g < 1.0:
-        c = g / (1.0 - g)
-        values = BV + c * (dmin + dmax) / 2.0
-        bound = c * (dmax - dmin) / 2.0
-    else:
-        m = _max_steps(M)
-        values = v + (dmin + dmax) / 2.0 * m
-        bound = (dmax - dmin) / 2.0 * float(m.max(initial=0.0))
+    values, bound, dmin, dmax = _corrected(v, vmax, g, lambda: _max_steps(M))
     values[p.terminal] = 0.0
     Q = M.R + g * _matvec(M.T, values)
     return SolveResult(values, Q, greedy(M, Q), it, max(-dmin, dmax), float(bound),

@@ -5,10 +5,10 @@ on the profile's number of generated cases (500 by default, see conftest.py).
 """
 
 import pytest
-from hypothesis import find, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
-from catmdp.laws import CATEGORY_LAWS
+from catmdp.laws import CATEGORY_LAWS, find_counterexample, violates
 
 TRUE_LAWS = [law for law in CATEGORY_LAWS if not law.expected_false]
 FALSE_LAWS = [law for law in CATEGORY_LAWS if law.expected_false]
@@ -23,13 +23,5 @@ def test_law(law, data):
 @pytest.mark.parametrize("law", FALSE_LAWS, ids=lambda law: law.name)
 def test_paper_statement_is_refuted(law):
     """Statements of the paper that are false as written: a counterexample is found."""
-
-    def fails(x):
-        try:
-            law.check(x)
-        except AssertionError:
-            return True
-        return False
-
-    x = find(law.strategy, fails, settings=settings(max_examples=2000, database=None))
-    assert fails(x)
+    x = find_counterexample(law)
+    assert x is not None and violates(law, x)

@@ -2,9 +2,10 @@
 paper states that a search refutes (docs/theorem3.md)."""
 
 import pytest
-from hypothesis import find, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from catmdp.laws import find_counterexample, violates
 from catmdp.theorem3 import THEOREM3_LAWS
 
 TRUE_LAWS = [law for law in THEOREM3_LAWS if not law.expected_false]
@@ -23,12 +24,5 @@ def test_law(law, data):
 def test_paper_statement_is_refuted_by_search(law):
     """A random search finds a counterexample (slow: 1-2 minutes each; the smallest
     counterexample is a fast test in tests/test_errata.py)."""
-    def fails(x):
-        try:
-            law.check(x)
-        except AssertionError:
-            return True
-        return False
-
-    x = find(law.strategy, fails, settings=settings(max_examples=2000, database=None))
-    assert fails(x)
+    x = find_counterexample(law)
+    assert x is not None and violates(law, x)

@@ -8,26 +8,11 @@ import networkx as nx
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from examples import lift, reach
 
 import catmdp
 from catmdp import MDP, Morphism, io
 from catmdp.errors import FileFormatError, MDPValidationError
-
-
-def reach():
-    return MDP.from_dict({"states": ["far", "near", "at"], "actions": {
-        "approach": {"state": "far", "T": {"near": "3/4", "far": "1/4"}, "R": 1},
-        "wait": {"state": "far", "T": {"far": 1}, "R": 0},
-        "close": {"state": "near", "T": {"at": 1}, "R": 1},
-        "back": {"state": "near", "T": {"far": 1}, "R": -1},
-    }})
-
-
-def lift():
-    return MDP.from_dict({"states": ["at", "up"], "actions": {
-        "raise": {"state": "at", "T": {"up": "1/2", "at": "1/2"}, "R": 2},
-        "hold": {"state": "up", "T": {"up": 1}, "R": 0},
-    }})
 
 
 def reach_lift_zigzag():
