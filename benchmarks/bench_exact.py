@@ -194,7 +194,9 @@ def main_theorem3(args) -> None:
     t_build = time.perf_counter() - t0
     print(f"zig-zag: components {[M.n_states for M in Z.components]}, glue {args.t3_glue}, "
           f"composite {C.n_states} states / {C.n_actions} actions (built in {t_build:.1f} s)", flush=True)
-    timing = {"policy_iteration_exact": [0.0, 0, 0], "evaluate_exact": [0.0, 0, 0]}
+    # check_theorem3's exact solves: v* and argmax sets (policy iteration without the Q
+    # fractions) and the exact value of the stitched policy
+    timing = {"optimal (exact PI)": [0.0, 0, 0], "evaluate (exact)": [0.0, 0, 0]}
 
     def timed(name, fn):
         def run(M, gamma, *a, **k):
@@ -208,15 +210,15 @@ def main_theorem3(args) -> None:
             return out
         return run
 
-    orig = es.policy_iteration_exact, es.evaluate_exact
-    es.policy_iteration_exact = timed("policy_iteration_exact", orig[0])
-    es.evaluate_exact = timed("evaluate_exact", orig[1])
+    orig = es._optimal_no_q, es._evaluate_values
+    es._optimal_no_q = timed("optimal (exact PI)", orig[0])
+    es._evaluate_values = timed("evaluate (exact)", orig[1])
     try:
         t0 = time.perf_counter()
         rep = t3.check_theorem3(Z, GAMMA, exact=True)
         total = time.perf_counter() - t0
     finally:
-        es.policy_iteration_exact, es.evaluate_exact = orig
+        es._optimal_no_q, es._evaluate_values = orig
     sys.set_int_max_str_digits(0)  # the report prints the exact gap (huge integers)
     for line in str(rep).splitlines():
         print(line if len(line) <= 240 else line[:200] + f" ... ({len(line)} characters)")

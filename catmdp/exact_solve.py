@@ -146,11 +146,11 @@ def _reduced(nums, mults, D: int) -> np.ndarray:
     F = _flint.fmpz
     Df = F(D)
     prod = F(1)
-    fn = [F(n) for n in nums]
-    for n in fn:
-        prod = (prod * (n % Df)) % Df
+    for n in nums:  # converted twice rather than holding a second copy of every numerator
+        prod = (prod * (F(n) % Df)) % Df
     G = prod.gcd(Df)
-    for i, (n, c) in enumerate(zip(fn, mults)):
+    for i, (n, c) in enumerate(zip(nums, mults)):
+        n = F(n)
         if n == 0:
             out[i] = Fraction(0)
             continue
@@ -228,15 +228,14 @@ class _System:
         m = self.m
         if m == 0:
             return True
-        lhs = _obj(self.den) * self.q * n_obj
-        prod = n_obj[self.cols] * (_obj(self.nums) * (-self.p))
-        contrib = np.zeros(m, dtype=object)
-        contrib[:] = 0
-        if len(prod):
-            starts = np.searchsorted(self.rows, np.arange(m))
-            present = np.flatnonzero(np.bincount(self.rows, minlength=m) > 0)
-            contrib[present] = np.add.reduceat(prod, starts[present])
-        return bool(np.all((lhs + contrib) == self.b_obj * delta))
+        indptr = np.searchsorted(self.rows, np.arange(m + 1))
+        qden = _obj(self.den) * self.q
+        for lo in range(0, m, _CHUNK):
+            hi = min(m, lo + _CHUNK)
+            contrib = _seg_dot(n_obj, indptr, self.cols, self.nums, lo, hi)
+            if not np.all(qden[lo:hi] * n_obj[lo:hi] - self.p * contrib == self.b_obj[lo:hi] * delta):
+                return False
+        return True
 
 
 class _FloatSolver:
@@ -330,11 +329,10 @@ class _Blocks:
                 if nm is None:
                     return None
                 solvers.append(nm)
-            out = np.ones(m, dtype=bool)
-            out[idx] = False
-            Pout = sp.csr_array(Pb.multiply(out[None, :]))
-            Pout.eliminate_zeros()
-            couple.append((idx, sp.csr_array(Pout * gamma) if Pout.nnz else None))
+            inside = lab[Pb.indices] == b  # couplings: the entries leaving the block
+            Pb.data[inside] = 0.0
+            Pb.eliminate_zeros()
+            couple.append((idx, sp.csr_array(Pb * gamma) if Pb.nnz else None))
         return cls(order, solvers, couple)
 
     def solve(self, c: np.ndarray):
@@ -406,8 +404,9 @@ class _Neumann:
         """Eigenpairs of the k largest |lambda| (fewer if ARPACK does not converge)."""
         m = P.shape[0]
         try:
-            vals, vecs = spla.eigs(P, k=k, which="LM", tol=1e-10, maxiter=max(300, 20 * k),
-                                   v0=np.ones(m))
+            # deterministic start, not exactly 1 (an eigenvector when P is stochastic)
+            v0 = 1.0 + 0.01 * np.sin(np.arange(m, dtype=np.float64))
+            vals, vecs = spla.eigs(P, k=k, which="LM", tol=1e-10, maxiter=max(300, 20 * k), v0=v0)
         except spla.ArpackNoConvergence as exc:
             vals, vecs = exc.eigenvalues, exc.eigenvectors
         order = np.lexsort((-vals.imag, -np.round(np.abs(vals), 9)))
@@ -778,26 +777,46 @@ def _policy_values(M: MDP, pol: np.ndarray, g: Fraction, stats: dict):
 # ------------------------------------------------------------ Bellman checks
 
 
-def _bellman(M: MDP, n_all: np.ndarray, D: int, g: Fraction):
-    """For every action: numerator/denominator of Q(a) and G(a) with sign(G) = sign(Q(a) - v(psi a)).
+_CHUNK = 4096  # rows per chunk of big-integer work (bounded temporaries, reused memory)
 
-    Values v = n_all / D.  Q(a) = (rho q d D + sigma p S) / (sigma q d D), S = sum num v*D.
+
+def _seg_dot(vals: np.ndarray, indptr: np.ndarray, indices: np.ndarray, coef: np.ndarray,
+             lo: int, hi: int) -> np.ndarray:
+    """Object array: sum_k coef[k] vals[indices[k]] over each row lo..hi-1 of a CSR pattern."""
+    out = np.empty(hi - lo, dtype=object)
+    out[:] = 0
+    e0, e1 = int(indptr[lo]), int(indptr[hi])
+    if e1 > e0:
+        prod = vals[indices[e0:e1]] * _obj(coef[e0:e1])
+        starts = indptr[lo:hi] - e0
+        ne = np.flatnonzero(np.diff(indptr[lo:hi + 1]) > 0)
+        out[ne] = np.add.reduceat(prod, starts[ne])
+    return out
+
+
+def _bellman(M: MDP, n_all: np.ndarray, D: int, g: Fraction):
+    """For every action: numerator numQ and small multiplier mult of Q(a) = numQ / (mult D),
+    and G(a) with sign(G) = sign(Q(a) - v(psi a)) (G / (mult D) = Q(a) - v(psi a)).
+
+    Values v = n_all / D.  numQ = rho q d D + sigma p S, mult = sigma q d, S = sum num v*D.
+    Processed in chunks of actions: one big temporary per entry at a time (measured:
+    materializing all products at once is ~5x slower at 3,500 states, page faults).
     """
     p, q = g.numerator, g.denominator
     T = M.T
     nA = M.n_actions
-    S = np.empty(nA, dtype=object)
-    S[:] = 0
-    if T.nnz:
-        prod = n_all[T.indices] * _obj(M.T_num)
-        ne = np.flatnonzero(np.diff(T.indptr) > 0)
-        S[ne] = np.add.reduceat(prod, T.indptr[ne])
     rho, sigma = _num_den(M.R_exact)
-    qdD = _obj(M.T_den) * (q * D)
-    numQ = rho * qdD + sigma * p * S
-    denQ = sigma * qdD
-    G = numQ - sigma * _obj(M.T_den) * q * n_all[M.psi]
-    return numQ, denQ, G
+    d = _obj(M.T_den)
+    numQ = np.empty(nA, dtype=object)
+    G = np.empty(nA, dtype=object)
+    mult = sigma * d * q
+    for lo in range(0, nA, _CHUNK):
+        hi = min(nA, lo + _CHUNK)
+        S = _seg_dot(n_all, T.indptr, T.indices, M.T_num, lo, hi)
+        nq = (rho[lo:hi] * d[lo:hi] * q) * D + (sigma[lo:hi] * p) * S
+        numQ[lo:hi] = nq
+        G[lo:hi] = nq - mult[lo:hi] * n_all[M.psi[lo:hi]]
+    return numQ, mult, G
 
 
 def _state_masks(M: MDP, G: np.ndarray):
@@ -1018,6 +1037,19 @@ def policy_iteration_exact(M: MDP, gamma, warm_start=None) -> SolveResult:
         else:
             pol = ws
     pol = _check_policy(M, pol)
+    n_all, D, numQ, G, tie, it = _pi_core(M, pol, g)
+    values = _reduced(n_all.tolist(), [1] * M.n_states, D)
+    Q = _q_fractions(M, values, numQ, G, D, g)
+    final = _first_true(M, tie)
+    method = "exact policy iteration (float candidate, exact certificate)"
+    return SolveResult(values, Q, final, it, 0.0, 0.0, method, exact=True, backups=it * M.n_actions)
+
+
+def _pi_core(M: MDP, pol: np.ndarray, g: Fraction):
+    """Exact policy iteration from ``pol`` until the exact certificate holds.
+
+    Returns (n_all, D, numQ, G, tie, iterations): v* = n_all / D, and tie marks the
+    actions with Q(a) == v*(psi a), i.e. the exact argmax sets."""
     it = 0
     stats: dict = {}
     while True:
@@ -1027,19 +1059,44 @@ def policy_iteration_exact(M: MDP, gamma, warm_start=None) -> SolveResult:
         above, tie = _state_masks(M, G)
         off = np.flatnonzero(_seg_any(M, above))
         if len(off) == 0:
-            break
+            return n_all, D, numQ, G, tie, it
         # exact improvement at offending states: argmax of Q, lowest index among ties.
-        # Q(a) - v(s) = G(a) / denQ(a); compare these gaps exactly per state.
+        # Q(a) - v(s) = G(a) / (denQ(a) D); compare these gaps exactly per state.
         newpol = pol.copy()
         for s in off.tolist():
             best_a = -1
             for a in M.actions_at(s).tolist():
-                if best_a < 0 or G[a] * denQ[best_a] > G[best_a] * denQ[a]:
+                if best_a < 0 or G[a] * denQ[best_a] > G[best_a] * denQ[a]:  # denQ: the small multipliers
                     best_a = a
             newpol[s] = best_a
         pol = newpol
+
+
+class _Optimal:
+    """v*, the optimal policy (lowest index among ties) and the exact argmax sets, without
+    the Q fractions (for callers that need only these: ``catmdp.theorem3``)."""
+
+    __slots__ = ("values", "policy", "opt_mask")
+
+    def __init__(self, values, policy, opt_mask):
+        self.values, self.policy, self.opt_mask = values, policy, opt_mask
+
+
+def _optimal_no_q(M: MDP, gamma) -> _Optimal:
+    """``policy_iteration_exact`` without building Q: same values and policy; opt_mask is
+    what ``exact_optimal_actions(M, Q)`` would return."""
+    _check_exact(M)
+    g = _gamma(gamma)
+    pol = _check_policy(M, _float_candidate(M, g))
+    n_all, D, _, _, tie, _ = _pi_core(M, pol, g)
     values = _reduced(n_all.tolist(), [1] * M.n_states, D)
-    Q = _q_fractions(M, values, numQ, G, D, g)
-    final = _first_true(M, tie)
-    method = "exact policy iteration (float candidate, exact certificate)"
-    return SolveResult(values, Q, final, it, 0.0, 0.0, method, exact=True, backups=it * M.n_actions)
+    return _Optimal(values, _first_true(M, tie), np.asarray(tie, dtype=bool))
+
+
+def _evaluate_values(M: MDP, policy, gamma) -> np.ndarray:
+    """``evaluate_exact(M, policy, gamma).values`` without building Q."""
+    _check_exact(M)
+    g = _gamma(gamma)
+    pol = _check_policy(M, policy)
+    n_all, D = _policy_values(M, pol, g, {})
+    return _reduced(n_all.tolist(), [1] * M.n_states, D)

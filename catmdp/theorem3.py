@@ -164,16 +164,26 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
     optimize, evaluate = _solver(exact)
     comp = zigzag.composite()
     C = comp.apex
-    sols = [optimize(M, gamma) for M in zigzag.components]
+    if exact:
+        # exact mode needs v*, the policies and the exact argmax sets, not the Q fractions:
+        # skip building them (at 10,000 states they cost minutes and gigabytes)
+        from . import exact_solve as es
+        sols = [es._optimal_no_q(M, gamma) for M in zigzag.components]
+        star = es._optimal_no_q(C, gamma)
+        opt_C = star.opt_mask  # == argmax_mask(C, Q*, 0): Q*(a) == v*(psi a)
+    else:
+        sols = [optimize(M, gamma) for M in zigzag.components]
+        star = optimize(C, gamma)
+        opt_C = argmax_mask(C, star.Q, tol)
+    v_star = star.values
     pis = [s.policy for s in sols] if policies is None else [np.asarray(p) for p in policies]
-    star = optimize(C, gamma)
-    v_star, Q_star = star.values, star.Q
     policy, owner = stitched_policy(zigzag, pis)
     if exact and np.array_equal(policy, star.policy):
         v_st = v_star  # the same policy: its exact value is v*, no second solve
+    elif exact:
+        v_st = es._evaluate_values(C, policy, gamma)
     else:
         v_st = evaluate(C, policy, gamma).values
-    opt_C = argmax_mask(C, Q_star, tol)
 
     # (3) direct condition, and the local-monotone condition, where pi_i is followed
     acting = np.flatnonzero(policy >= 0)
@@ -182,7 +192,7 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
     lit_fail = []
     for i, (M, leg, sol) in enumerate(zip(zigzag.components, comp.legs, sols)):
         followed = owner[leg.f] == i
-        loc = argmax_mask(M, sol.Q, tol)
+        loc = sol.opt_mask if exact else argmax_mask(M, sol.Q, tol)
         bad = loc & ~opt_C[leg.g] & followed[M.psi]
         local_fail += [(i, int(s)) for s in np.unique(M.psi[bad])]
         # (2) the literal condition: argmax sets with v*_{C_n} and with v*_{C_[i,n]}
@@ -194,7 +204,7 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
             trunc = zigzag.truncate(i).composite()
             v_trunc = _iso_values(trunc.legs[0], sol) if exact and len(trunc.legs) == 1 else None
             if v_trunc is None:
-                v_trunc = optimize(trunc.apex, gamma).values
+                v_trunc = es._optimal_no_q(trunc.apex, gamma).values if exact else optimize(trunc.apex, gamma).values
             q_trunc = _component_q(M, trunc.legs[0].f, v_trunc, gamma)
             diff = argmax_mask(M, q_full, tol) != argmax_mask(M, q_trunc, tol)
         lit_fail += [(i, int(s)) for s in np.unique(M.psi[diff])]

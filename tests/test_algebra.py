@@ -96,3 +96,34 @@ def test_coequalizer_and_coproduct():
     (q,) = ce.legs
     assert ce.apex.n_states == 3 and ce.apex.n_actions == 3
     q.check()
+
+
+def test_colimit_of_a_cyclic_diagram():
+    """A diagram with a loop: M --swap--> M glues each orbit of the automorphism."""
+    import networkx as nx
+
+    M = MDP.from_dict({"states": ["l", "c", "r"], "actions": {
+        "go-l": {"state": "c", "T": {"l": 1}, "R": 1},
+        "go-r": {"state": "c", "T": {"r": 1}, "R": 1},
+        "stay-l": {"state": "l", "T": {"l": 1}, "R": 0},
+        "stay-r": {"state": "r", "T": {"r": 1}, "R": 0},
+    }})
+    swap = Morphism(M, M, [2, 1, 0], [1, 0, 3, 2]).check()
+    G = nx.MultiDiGraph()
+    G.add_node("M", mdp=M)
+    G.add_edge("M", "M", morphism=swap)
+    C = catmdp.colimit(G)
+    assert C.apex.n_states == 2 and C.apex.n_actions == 2   # {l, r}, {c}; {go-l, go-r}, {stay-*}
+    (q,) = C.legs
+    assert (q @ swap).same_maps(q)
+    # universal: a map that is invariant under swap factors uniquely
+    t = catmdp.terminal(M)
+    w = C.universal(t)
+    assert (w @ q).same_maps(t)
+    # a two-object cycle A -> B -> A of isomorphisms glues A and B
+    H = nx.MultiDiGraph()
+    H.add_node("A", mdp=M)
+    H.add_node("B", mdp=M)
+    H.add_edge("A", "B", morphism=catmdp.identity(M))
+    H.add_edge("B", "A", morphism=swap)
+    assert catmdp.colimit(H).apex.n_states == 2

@@ -64,3 +64,31 @@ def test_short_study_builds_checked_models_and_evaluates(env, tmp_path):
     m = build_models(data, cfg.reach, cfg.lift)
     m.check()
     assert m.reach.n_actions > 0
+
+
+# ------------------------------------------------ section 4.2 tasks (tasks.py)
+@pytest.mark.parametrize("task", ["stack", "nut", "can"])
+def test_task_env_features_and_short_study(task, tmp_path):
+    """A ~100-step compositional run per task: features, checked morphisms, the composite
+    solved, the Theorem 3 report printed, one evaluation episode."""
+    from robosuite_bridge import study
+    from robosuite_bridge.tasks import N_TASK_FEAT, TASKS, TaskEnv, phases_for
+
+    env = TaskEnv(task, 0)
+    try:
+        env.reset([0, 0])
+        F = env.feature_vector()
+        assert F.shape == (N_TASK_FEAT,) and not env.success()
+        assert 0.0 < F[2] - F[5] < 0.3  # the hand starts above the grasp point
+        assert not phases_for(task)[1].goal(F)[0]  # the object is not raised at reset
+        h = TASKS[task].raise_height
+        assert F[8] + h == pytest.approx({"stack": 0.84, "nut": 0.90, "can": 1.00}[task])
+        logs = []
+        rows = study.run(task, "compositional", 0, 100, tmp_path, 100, 1, env=env, log=logs.append)
+        assert len(rows) == 1 and int(rows[0]["train_steps"]) >= 100
+        assert any("Theorem 3" in str(x) for x in logs) and rows[0]["forward_moving"] is True
+        if task == "stack":
+            rb = study.run(task, "baseline", 0, 60, tmp_path, 60, 1, env=env, log=logs.append)
+            assert len(rb) == 1
+    finally:
+        env.close()
