@@ -12,8 +12,12 @@ Strategy ("certify instead of search"):
    fed back.  After K steps ``x = X / 2^(dK)`` up to a tiny known error; rational
    reconstruction (continued fractions, FLINT integers) recovers ``x = n / delta``,
    and ``A n == delta b`` is verified exactly in integer arithmetic, so no float
-   step needs to be trusted.  The float solver is SuperLU for small systems and
-   GMRES (well conditioned: cond <= (1 + gamma) / (1 - gamma)) for large ones.
+   step needs to be trusted.  The float solver is SuperLU for small systems; for
+   large ones block back-substitution over the strongly connected components of P_pi
+   with a deflated Neumann iteration per block (``_Neumann``: the k slowest
+   eigenvalues projected out, rate gamma |lambda_(k+1)|), GMRES as a fallback.
+   Reconstruction attempts are gated by an incremental continued-fraction probe of
+   the first entry (``_ratrecon`` with ``state``).
    Systems whose integers do not fit the int64 fast path go to FLINT's dense
    Dixon solver (``fmpq_mat.solve(algorithm="dixon")``).
 3. Check the exact Bellman optimality condition at every action with big-integer
@@ -905,16 +909,66 @@ def _exact_q(M: MDP, values, gamma) -> np.ndarray:
     return _q_fractions(M, fr, numQ, G, D, g)
 
 
+def _exact_q_argmax(M: MDP, values, gamma) -> np.ndarray:
+    """The exact argmax sets of Q(a) = R(a) + gamma T(a) v (bool per action), from the
+    integers Q(a) = numQ(a) / (mult(a) D) without building reduced Fractions: a float
+    prefilter (correctly rounded, so every exact maximizer has the state's largest
+    float), then exact cross-multiplied comparisons among the candidates."""
+    _check_exact(M)
+    g = _gamma(gamma)
+    vals = np.asarray(values, dtype=object)
+    n_all, D = _common_denominator(vals)
+    numQ, mult, _ = _bellman(M, n_all, D, g)
+    nq, ml = numQ.tolist(), mult.tolist()
+    Qf = np.array([n / (c * D) for n, c in zip(nq, ml)], dtype=np.float64)
+    mask = np.zeros(M.n_actions, dtype=bool)
+    if M.n_actions == 0:
+        return mask
+    fmax = np.full(M.n_states, -np.inf)
+    np.maximum.at(fmax, M.psi, Qf)
+    cand = np.flatnonzero(Qf == fmax[M.psi]).tolist()
+    best: dict = {}
+    for a in cand:
+        s = int(M.psi[a])
+        b = best.get(s)
+        if b is None or nq[a] * ml[b] > nq[b] * ml[a]:
+            best[s] = a
+    for a in cand:
+        b = best[int(M.psi[a])]
+        mask[a] = nq[a] * ml[b] == nq[b] * ml[a]
+    return mask
+
+
 def _max_gap(a, b):
-    """(max_i a_i - b_i, argmax) of two vectors of exact rationals, compared as integers
-    on common denominators (no Fraction arithmetic per entry).  Empty: (0, -1)."""
+    """(max_i a_i - b_i, the first index attaining it) of two vectors of exact rationals.
+    Empty: (0, -1).
+
+    Float prefilter (float() of a Fraction is correctly rounded: the float differences
+    are within 4 ulps of the exact ones), then exact Fraction differences only for the
+    candidates near the float maximum: a big-by-big product costs ~27 ms at 243,000
+    bits, so one per entry would take minutes at 10,000 states."""
     if len(a) == 0:
         return Fraction(0), -1
-    na, Da = _common_denominator(np.asarray(a, dtype=object))
-    nb, Db = _common_denominator(np.asarray(b, dtype=object))
-    diff = na * Db - nb * Da
-    k = int(np.argmax(diff))
-    return Fraction(int(diff[k]), Da * Db), k
+    fa = [ex.to_fraction(x) for x in np.asarray(a, dtype=object).tolist()]
+    fb = [ex.to_fraction(x) for x in np.asarray(b, dtype=object).tolist()]
+    try:
+        xa = np.array([float(x) for x in fa])
+        xb = np.array([float(x) for x in fb])
+        ok = bool(np.all(np.isfinite(xa)) and np.all(np.isfinite(xb)))
+    except OverflowError:
+        ok = False
+    if ok:
+        d = xa - xb
+        slack = 1e-12 * (1.0 + float(np.max(np.abs(xa))) + float(np.max(np.abs(xb))))
+        cand = np.flatnonzero(d >= float(d.max()) - slack).tolist()
+    else:
+        cand = list(range(len(fa)))
+    best, k = None, -1
+    for i in cand:  # increasing order: the first exact maximizer wins
+        g = fa[i] - fb[i]
+        if best is None or g > best:
+            best, k = g, i
+    return best, k
 
 
 def certify_optimal(M: MDP, values, gamma):

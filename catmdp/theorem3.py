@@ -104,6 +104,14 @@ def stitched_policy(zigzag: ZigZag, policies) -> tuple[np.ndarray, np.ndarray]:
     return policy, owner
 
 
+def _fmt_value(x) -> str:
+    """An exact value in full, or (past 1,000 digits, where Python refuses to print long
+    integers) its float value and the size of its exact denominator."""
+    if isinstance(x, Fraction) and max(x.numerator.bit_length(), x.denominator.bit_length()) > 3000:
+        return f"{float(x):.15g} (exact rational, {x.denominator.bit_length()}-bit denominator)"
+    return str(x)
+
+
 @dataclass(frozen=True, eq=False)
 class Theorem3Report:
     """What ``check_theorem3`` found; ``str(report)`` is a readable summary."""
@@ -140,7 +148,7 @@ class Theorem3Report:
             + (f"  (fails at {self.monotone_local_failures[:5]})" if self.monotone_local_failures else ""),
             f"  (3) each pi_i greedy for v*_Cn: {mark(self.greedy_direct)}"
             + (f"  (fails at composite states {self.greedy_failures[:5]})" if self.greedy_failures else ""),
-            f"  (4) gap max(v* - v_stitched) = {self.gap}"
+            f"  (4) gap max(v* - v_stitched) = {_fmt_value(self.gap)}"
             + (f" at composite state {self.gap_state}" if not self.optimal else ""),
             f"  stitched policy optimal:     {mark(self.optimal)}",
         ]
@@ -196,15 +204,21 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
         bad = loc & ~opt_C[leg.g] & followed[M.psi]
         local_fail += [(i, int(s)) for s in np.unique(M.psi[bad])]
         # (2) the literal condition: argmax sets with v*_{C_n} and with v*_{C_[i,n]}
-        q_full = _component_q(M, leg.f, v_star, gamma)
         if exact and i == 0:
             # C_[0,n] is C_n (truncate(0) is the same diagram): q_trunc = q_full
             diff = np.zeros(M.n_actions, dtype=bool)
-        else:
+        elif exact:
             trunc = zigzag.truncate(i).composite()
-            v_trunc = _iso_values(trunc.legs[0], sol) if exact and len(trunc.legs) == 1 else None
+            v_trunc = _iso_values(trunc.legs[0], sol) if len(trunc.legs) == 1 else None
             if v_trunc is None:
-                v_trunc = es._optimal_no_q(trunc.apex, gamma).values if exact else optimize(trunc.apex, gamma).values
+                v_trunc = es._optimal_no_q(trunc.apex, gamma).values
+            # the argmax sets of _component_q, from integers (no reduced Fractions)
+            diff = (es._exact_q_argmax(M, v_star[leg.f], gamma)
+                    != es._exact_q_argmax(M, v_trunc[trunc.legs[0].f], gamma))
+        else:
+            q_full = _component_q(M, leg.f, v_star, gamma)
+            trunc = zigzag.truncate(i).composite()
+            v_trunc = optimize(trunc.apex, gamma).values
             q_trunc = _component_q(M, trunc.legs[0].f, v_trunc, gamma)
             diff = argmax_mask(M, q_full, tol) != argmax_mask(M, q_trunc, tol)
         lit_fail += [(i, int(s)) for s in np.unique(M.psi[diff])]

@@ -78,3 +78,10 @@ def test_paper_non_example_two_equidistant_goals():
     # with pi_0 = 'right' the same stitching is optimal: the verdict depends on tie-breaking
     pol = [np.array([-1, 1, -1]), np.array([-1, 0])]
     assert check_theorem3(Z, Fraction(9, 10), policies=pol).optimal
+
+
+def test_report_prints_huge_exact_gaps():
+    from catmdp.theorem3 import _fmt_value
+    big = Fraction(3**9000, 2**14000 + 1)
+    assert "exact rational, 14001-bit denominator" in _fmt_value(big)
+    assert _fmt_value(Fraction(8)) == "8"

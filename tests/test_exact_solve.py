@@ -294,3 +294,26 @@ def test_theorem3_argmax_fast_path_matches_reduceat():
     best = np.empty(M.n_states, dtype=object)
     best[:] = np.maximum.reduceat(Q[order], starts[:-1])
     assert list(fast) == list(np.asarray(Q >= best[M.psi], dtype=bool))
+
+
+def test_exact_q_argmax_matches_fraction_argmax():
+    from catmdp import theorem3 as t3
+    from catmdp.exact_solve import _exact_q, _exact_q_argmax
+
+    M = _random_exact(15, 6, k=4)
+    for v in ([F(0)] * 15, [F(i % 3, 7) for i in range(15)], [F(10**40 + i, 3**50) for i in range(15)]):
+        vv = np.empty(15, dtype=object)
+        vv[:] = v
+        ref = t3.argmax_mask(M, _exact_q(M, vv, F(19, 20)), 0)
+        assert list(_exact_q_argmax(M, vv, F(19, 20))) == list(ref)
+
+
+def test_max_gap_first_exact_maximizer_below_float_resolution():
+    from catmdp.exact_solve import _max_gap
+
+    eps = F(1, 2**100)
+    a = np.empty(5, dtype=object)
+    b = np.empty(5, dtype=object)
+    a[:] = [F(1), F(2) + eps, F(3), F(2) + 2 * eps, F(2) + 2 * eps]
+    b[:] = [F(0), F(1), F(2), F(1), F(1)]
+    assert _max_gap(a, b) == (1 + 2 * eps, 3)
