@@ -992,23 +992,31 @@ def certify_optimal(M: MDP, values, gamma):
 
 
 def exact_optimal_actions(M: MDP, Q) -> np.ndarray:
-    """Boolean mask over actions: Q(a) attains the exact maximum of Q over the actions at psi(a)."""
+    """Boolean mask over actions: Q(a) attains the exact maximum of Q over the actions at psi(a).
+
+    Float prefilter: float() of a rational is correctly rounded, hence monotone, so every
+    exact maximizer has its state's largest float; only those candidates (usually one or
+    two per state) are compared exactly.  Values beyond float range are compared exactly.
+    """
     Qo = np.asarray(Q, dtype=object)
     if Qo.shape != (M.n_actions,):
         raise SolverError(f"Q must have one entry per action ({M.n_actions}), got shape {Qo.shape}")
-    fr = [ex.to_fraction(v, f"Q of action {a}") for a, v in enumerate(Qo.tolist())]
-    Qf = np.array([float(v) for v in fr], dtype=np.float64)
+    fr = [v if isinstance(v, Fraction) else ex.to_fraction(v, f"Q of action {a}")
+          for a, v in enumerate(Qo.tolist())]
+    try:
+        Qf = np.array([float(v) for v in fr], dtype=np.float64)
+    except OverflowError:
+        Qf = np.zeros(M.n_actions)  # no prefilter: every action is a candidate
     fmax = np.full(M.n_states, -np.inf)
     np.maximum.at(fmax, M.psi, Qf)
-    # float prefilter: float(Fraction) is correctly rounded, so only near-ties need exact work
-    cand = Qf >= fmax[M.psi] - 1e-9 * (1.0 + np.abs(fmax[M.psi]))
-    mask = np.zeros(M.n_actions, dtype=bool)
+    cand = np.flatnonzero(Qf == fmax[M.psi]).tolist()
     best: dict = {}
-    for a in np.flatnonzero(cand).tolist():
+    for a in cand:
         s = int(M.psi[a])
         if s not in best or fr[a] > best[s]:
             best[s] = fr[a]
-    for a in np.flatnonzero(cand).tolist():
+    mask = np.zeros(M.n_actions, dtype=bool)
+    for a in cand:
         mask[a] = fr[a] == best[int(M.psi[a])]
     return mask
 

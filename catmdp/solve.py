@@ -355,7 +355,10 @@ def optimal_actions(M, Q, atol: float = OPTIMAL_ATOL) -> np.ndarray:
     Q = np.asarray(Q)
     if Q.shape != (M.n_actions,):
         raise SolverError(f"Q has shape {Q.shape}, expected one value per action ({M.n_actions},)")
-    if Q.dtype == object:  # exact: the same segmented max, over Fractions
+    if Q.dtype == object and atol == 0:
+        from .exact_solve import exact_optimal_actions
+        return exact_optimal_actions(M, Q)
+    if Q.dtype == object:  # rationals with a tolerance: the same segmented max, over Fractions
         if M.n_actions == 0:
             return np.zeros(0, dtype=bool)
         has = M.action_counts > 0

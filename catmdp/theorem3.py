@@ -22,6 +22,7 @@ from fractions import Fraction
 import numpy as np
 
 from .errors import SolverError
+from .solve import optimal_actions
 from .zigzag import ZigZag
 
 DEFAULT_TOL = 1e-9
@@ -38,50 +39,6 @@ def _solver(exact: bool):
 
         return opt, exact_solve.evaluate_exact
     return (lambda M, gamma: solve.policy_iteration(M, gamma)), solve.evaluate
-
-
-def argmax_mask(M, Q, tol) -> np.ndarray:
-    """Boolean mask of the argmax set at each state: Q(a) >= max_{psi(a)} Q - tol.
-
-    Works on float arrays and on object arrays of Fraction (tol = 0: exact)."""
-    if M.n_actions == 0:
-        return np.zeros(0, dtype=bool)
-    if Q.dtype == object and tol == 0:
-        fast = _exact_argmax_mask(M, Q)
-        if fast is not None:
-            return fast
-    order, starts = M.action_order, M.action_starts
-    has = M.action_counts > 0
-    best = np.empty(M.n_states, dtype=Q.dtype)
-    best[has] = np.maximum.reduceat(Q[order], starts[:-1][has])
-    return np.asarray(Q >= best[M.psi] - tol, dtype=bool)
-
-
-def _exact_argmax_mask(M, Q):
-    """Exact argmax sets of an object array of rationals with a float prefilter: float()
-    of a Fraction is correctly rounded, hence monotone, so every exact maximizer has the
-    state's largest float; only those candidates are compared exactly (usually one or
-    two per state instead of a Fraction comparison per action).  None if a value does
-    not convert to a finite float."""
-    vals = Q.tolist()
-    try:
-        Qf = np.array([float(v) for v in vals], dtype=np.float64)
-    except (OverflowError, TypeError, ValueError):
-        return None
-    if not np.all(np.isfinite(Qf)):
-        return None
-    fmax = np.full(M.n_states, -np.inf)
-    np.maximum.at(fmax, M.psi, Qf)
-    cand = np.flatnonzero(Qf == fmax[M.psi])
-    best: dict = {}
-    for a in cand.tolist():
-        s = int(M.psi[a])
-        if s not in best or vals[a] > best[s]:
-            best[s] = vals[a]
-    mask = np.zeros(M.n_actions, dtype=bool)
-    for a in cand.tolist():
-        mask[a] = bool(vals[a] == best[int(M.psi[a])])
-    return mask
 
 
 def stitched_policy(zigzag: ZigZag, policies) -> tuple[np.ndarray, np.ndarray]:
@@ -178,11 +135,11 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
         from . import exact_solve as es
         sols = [es._optimal_no_q(M, gamma) for M in zigzag.components]
         star = es._optimal_no_q(C, gamma)
-        opt_C = star.opt_mask  # == argmax_mask(C, Q*, 0): Q*(a) == v*(psi a)
+        opt_C = star.opt_mask  # == optimal_actions(C, Q*, 0): Q*(a) == v*(psi a)
     else:
         sols = [optimize(M, gamma) for M in zigzag.components]
         star = optimize(C, gamma)
-        opt_C = argmax_mask(C, star.Q, tol)
+        opt_C = optimal_actions(C, star.Q, tol)
     v_star = star.values
     pis = [s.policy for s in sols] if policies is None else [np.asarray(p) for p in policies]
     policy, owner = stitched_policy(zigzag, pis)
@@ -200,7 +157,7 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
     lit_fail = []
     for i, (M, leg, sol) in enumerate(zip(zigzag.components, comp.legs, sols)):
         followed = owner[leg.f] == i
-        loc = sol.opt_mask if exact else argmax_mask(M, sol.Q, tol)
+        loc = sol.opt_mask if exact else optimal_actions(M, sol.Q, tol)
         bad = loc & ~opt_C[leg.g] & followed[M.psi]
         local_fail += [(i, int(s)) for s in np.unique(M.psi[bad])]
         # (2) the literal condition: argmax sets with v*_{C_n} and with v*_{C_[i,n]}
@@ -220,7 +177,7 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
             trunc = zigzag.truncate(i).composite()
             v_trunc = optimize(trunc.apex, gamma).values
             q_trunc = _component_q(M, trunc.legs[0].f, v_trunc, gamma)
-            diff = argmax_mask(M, q_full, tol) != argmax_mask(M, q_trunc, tol)
+            diff = optimal_actions(M, q_full, tol) != optimal_actions(M, q_trunc, tol)
         lit_fail += [(i, int(s)) for s in np.unique(M.psi[diff])]
     if exact:
         from .exact_solve import _max_gap

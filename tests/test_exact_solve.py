@@ -9,6 +9,7 @@ import scipy.sparse as sp
 from catmdp import MDP
 from catmdp.errors import SolverError
 from catmdp.exact_solve import certify_optimal, evaluate_exact, exact_optimal_actions, policy_iteration_exact
+from catmdp.solve import optimal_actions
 
 F = Fraction
 
@@ -281,7 +282,6 @@ def test_exact_q_and_gap_helpers():
 
 
 def test_theorem3_argmax_fast_path_matches_reduceat():
-    from catmdp import theorem3 as t3
 
     M = _random_exact(10, 4)
     rng = np.random.default_rng(0)
@@ -289,7 +289,7 @@ def test_theorem3_argmax_fast_path_matches_reduceat():
     eps = F(1, 2**90)  # ties and near-ties below float resolution
     Q[:] = [F(int(x), 4) + (eps if y == 1 else 0) for x, y in zip(rng.integers(0, 3, M.n_actions),
                                                                   rng.integers(0, 3, M.n_actions))]
-    fast = t3.argmax_mask(M, Q, 0)
+    fast = optimal_actions(M, Q, 0)
     order, starts = M.action_order, M.action_starts
     best = np.empty(M.n_states, dtype=object)
     best[:] = np.maximum.reduceat(Q[order], starts[:-1])
@@ -297,14 +297,13 @@ def test_theorem3_argmax_fast_path_matches_reduceat():
 
 
 def test_exact_q_argmax_matches_fraction_argmax():
-    from catmdp import theorem3 as t3
     from catmdp.exact_solve import _exact_q, _exact_q_argmax
 
     M = _random_exact(15, 6, k=4)
     for v in ([F(0)] * 15, [F(i % 3, 7) for i in range(15)], [F(10**40 + i, 3**50) for i in range(15)]):
         vv = np.empty(15, dtype=object)
         vv[:] = v
-        ref = t3.argmax_mask(M, _exact_q(M, vv, F(19, 20)), 0)
+        ref = optimal_actions(M, _exact_q(M, vv, F(19, 20)), 0)
         assert list(_exact_q_argmax(M, vv, F(19, 20))) == list(ref)
 
 
