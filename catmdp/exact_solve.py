@@ -45,7 +45,7 @@ from .solve import SolveResult
 try:  # python-flint: fast big integers (GMP) and dense exact solvers
     import flint as _flint
 except ImportError:  # pragma: no cover - python-flint is a dependency
-    _flint = None
+    _flint = None  # type: ignore[assignment]
 
 __all__ = ["certify_optimal", "evaluate_exact", "exact_optimal_actions", "policy_iteration_exact"]
 
@@ -126,10 +126,10 @@ def _obj(x) -> np.ndarray:
 
 if hasattr(Fraction, "_from_coprime_ints"):  # Python >= 3.12
     def _frac(n: int, d: int) -> Fraction:
-        return Fraction._from_coprime_ints(n, d)
+        return Fraction._from_coprime_ints(n, d)  # type: ignore[attr-defined]
 else:  # Python 3.11
     def _frac(n: int, d: int) -> Fraction:
-        return Fraction(n, d, _normalize=False)
+        return Fraction(n, d, _normalize=False)  # type: ignore[call-overload]
 
 
 def _reduced(nums, mults, D: int) -> np.ndarray:
@@ -310,10 +310,11 @@ class _Blocks:
         rows = np.repeat(np.arange(m), np.diff(P.indptr))
         lr, lc = lab[rows], lab[P.indices]
         cross = lr != lc
-        deps = {b: set() for b in range(nb)}
+        deps: dict[int, set] = {b: set() for b in range(nb)}
         for u, v in set(zip(lr[cross].tolist(), lc[cross].tolist())):
             deps[u].add(v)  # block u needs block v first
-        order, done = [], set()
+        order: list[int] = []
+        done: set[int] = set()
         while len(order) < nb:  # Kahn, sinks first
             ready = [b for b in range(nb) if b not in done and deps[b] <= done]
             if not ready:  # pragma: no cover - the condensation is acyclic
@@ -566,7 +567,7 @@ def _reconstruct(X: list, M: int, E: int, sysm: _System, first=None):
     ``first``: the result of ``_ratrecon(X[0], M, E)`` when already known."""
     F = _flint.fmpz if _flint is not None else int
     delta = F(1)
-    nums = [None] * len(X)
+    nums: list = [None] * len(X)
     half = F(1) << (M - 1) if M > 0 else F(0)
     twoM = F(1) << M
     factors = []
@@ -742,7 +743,7 @@ def _assemble(dig, top, P, d, nbytes, cols=None) -> list:
 
 def _flint_solve(sysm: _System):
     A, b = sysm.dense_fmpz()
-    X = _flint.fmpq_mat(A).solve(_flint.fmpq_mat(b), algorithm="dixon")
+    X = _flint.fmpq_mat(A).solve(_flint.fmpq_mat(b), algorithm="dixon")  # type: ignore[call-arg]
     vals = [X[i, 0] for i in range(sysm.m)]
     delta = _flint.fmpz(1)
     for v in vals:
@@ -1028,19 +1029,12 @@ def _float_candidate(M: MDP, g: Fraction) -> np.ndarray:
     ``solve.policy_iteration`` took 27 s at 3,000 and had not finished in 4 min at 10,000)."""
     if M.n_states > _SMALL_CANDIDATE:
         return _float_policy_iteration(M, float(g))
+    from .solve import policy_iteration
+
     try:
-        from .solve import policy_iteration as _pi
-    except ImportError:
-        _pi = None
-    if _pi is not None:
-        try:
-            res = _pi(M.to_float(), float(g))
-            pol = np.asarray(res.policy, dtype=np.int64)
-            if pol.shape == (M.n_states,):
-                return pol
-        except Exception:  # noqa: BLE001 - any float-side problem: use the private solver
-            pass
-    return _float_policy_iteration(M, float(g))
+        return np.asarray(policy_iteration(M.to_float(), float(g)).policy, dtype=np.int64)
+    except Exception:  # noqa: BLE001 - any float-side problem: use the private solver
+        return _float_policy_iteration(M, float(g))
 
 
 def _float_policy_iteration(M: MDP, gamma: float, max_iter: int = 200) -> np.ndarray:

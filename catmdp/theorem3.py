@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 
@@ -133,8 +134,8 @@ def check_theorem3(zigzag: ZigZag, gamma, exact: bool = True, tol: float = DEFAU
         # exact mode needs v*, the policies and the exact argmax sets, not the Q fractions:
         # skip building them (at 10,000 states they cost minutes and gigabytes)
         from . import exact_solve as es
-        sols = [es._optimal_no_q(M, gamma) for M in zigzag.components]
-        star = es._optimal_no_q(C, gamma)
+        sols: list = [es._optimal_no_q(M, gamma) for M in zigzag.components]
+        star: Any = es._optimal_no_q(C, gamma)
         opt_C = star.opt_mask  # == optimal_actions(C, Q*, 0): Q*(a) == v*(psi a)
     else:
         sols = [optimize(M, gamma) for M in zigzag.components]
@@ -234,7 +235,7 @@ def counterexample() -> ZigZag:
         "go": {"state": "s", "T": {"g": 1}, "R": 0}}})
     M1 = MDP.from_dict({"states": ["g"], "actions": {"win": {"state": "g", "T": {"g": 1}, "R": 10}}})
     n0 = subprocess(M0, ["g"])
-    return ZigZag([M0, M1], [(n0, Morphism(n0.source, M1, [0], []))])
+    return ZigZag([M0, M1], [(n0, Morphism(n0.source, M1, np.array([0]), np.zeros(0, dtype=np.int64)))])
 
 
 GAMMA = Fraction(9, 10)
@@ -249,10 +250,10 @@ def brute_force_values(M, gamma) -> np.ndarray:
     from .exact_solve import evaluate_exact
 
     choices = [M.actions_at(s).tolist() or [-1] for s in range(M.n_states)]
-    best = None
-    for pol in itertools.product(*choices):
+    best = np.zeros(0, dtype=object)
+    for k, pol in enumerate(itertools.product(*choices)):
         v = evaluate_exact(M, np.asarray(pol, dtype=np.int64), gamma).values
-        best = v if best is None else np.maximum(best, v)
+        best = v if k == 0 else np.maximum(best, v)
     return best
 
 
