@@ -1,0 +1,286 @@
+"""The section-4.2 study: tasks x methods x seeds with a simulator step budget.
+
+Methods (see docs/robosuite_study.md):
+
+- ``compositional``: per-phase exact count models composed along the zig-zag, solved on
+  the composite; exploration greedy per phase (optimistic / nominal prior), epsilon 0.1.
+- ``baseline``: one monolithic discretized MDP (``tasks.Monolithic``), same bins, same budget.
+- ``reuse`` (stack, can): the reach and lift models come from Lift samples (``--lift-samples``),
+  only the later phases' samples are used to build models; all simulator steps are still
+  counted on the x-axis (``train_steps``), the new-phase steps separately (``sampled_steps``).
+- ``recycle`` (can): reach reused; the lift model is the block's lift samples plus can samples.
+
+Rows: ``task, method, seed, train_steps, sampled_steps, episodes, success_rate, eval_episodes,
+eval_steps, fallback_steps, outcomes, wall_s``; one CSV for all, one PNG per task.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .samples import atomic_write_bytes
+from .tasks import (
+    TASKS,
+    Monolithic,
+    PhaseExplorer,
+    TaskEnv,
+    TaskSamples,
+    build_task_models,
+    phases_for,
+    run_mono_episode,
+    run_task_episode,
+    solve_task,
+)
+
+FIELDS = ("task", "method", "seed", "train_steps", "sampled_steps", "episodes", "success_rate", "eval_episodes",
+          "eval_steps", "fallback_steps", "outcomes", "forward_moving", "wall_s")
+
+ANCHOR_RUNS = {
+    "lift": {"compositional": "CompLift-v1", "baseline": "BaselineCompLift-v1"},
+    "stack": {"compositional": "CompStack-v1", "baseline": "BaselineCompStack-v1", "reuse": "CompStack-v1-reuse"},
+    "nut": {"compositional": "CompNut-v1", "baseline": "BaselineCompNut-v1"},
+    "can": {"compositional": "CompPickPlaceCan-v1", "baseline": "BaselineCompPickPlaceCan-v1",
+            "recycle": "CompPickPlaceCan-v1-recycle"},
+}
+LEGACY_LIFT = "/tmp/robosuite_lift_hold/seed_0/samples"
+
+
+def load_lift_samples(path) -> TaskSamples:
+    p = Path(path)
+    if p.is_dir():
+        return TaskSamples.from_lift_store(p)
+    return TaskSamples.load(p)
+
+
+def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict, tuple]:
+    """(model sources per phase, frozen phases whose own samples are not used)."""
+    if method in ("compositional", "baseline"):
+        return {}, ()
+    if lift is None:
+        raise ValueError(f"{method} needs Lift samples (--lift-samples)")
+    if method == "reuse":
+        if task not in ("stack", "can"):
+            raise ValueError("reuse is defined for stack and can (reach and lift from Lift)")
+        return {0: lift, 1: lift}, (0, 1)
+    if method == "recycle":
+        if task != "can":
+            raise ValueError("recycle is defined for can (the block's lift model refined with can samples)")
+        return {0: lift, 1: ("add", lift)}, (0,)
+    raise ValueError(method)
+
+
+def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: int, eval_episodes: int,
+        gamma: float = 0.95, epsilon: float = 0.1, lift: TaskSamples | None = None, report=True,
+        log=print, env=None) -> list[dict]:
+    phases = phases_for(task)
+    sources, frozen = sources_for(method, task, lift)
+    own_env = env is None
+    env = env or TaskEnv(task, seed)
+    root = Path(out) / task / method / f"seed_{seed}"
+    root.mkdir(parents=True, exist_ok=True)
+    eps: list[TaskSamples] = []
+    n, sampled, rows, t0 = 0, 0, [], time.time()
+    targets = list(range(eval_every, steps, eval_every)) + [steps]
+    mono = Monolithic(phases) if method == "baseline" else None
+    horizon = sum(p.horizon for p in phases)
+    try:
+        while targets:
+            data = TaskSamples.concat(eps)
+            if n >= targets[0]:
+                while targets and n >= targets[0]:
+                    targets.pop(0)
+                final = not targets
+                r = (evaluate_mono(env, mono, data, seed, eval_episodes, horizon, gamma) if mono is not None else
+                     evaluate(env, phases, data, sources, seed, eval_episodes, gamma, report=report and final,
+                              log=log))
+                r.update(task=task, method=method, seed=seed, train_steps=n, sampled_steps=sampled,
+                         episodes=len(eps), wall_s=round(time.time() - t0, 1))
+                rows.append(r)
+                log(f"[{task}/{method}/seed {seed}] steps {n} (sampled {sampled}) success {r['success_rate']:.2f} "
+                    f"{r['outcomes']} fallback {r['fallback_steps']} wall {r['wall_s']}s")
+                _write(root / "curve.csv", rows)
+                continue
+            k = len(eps)
+            rng = np.random.default_rng([seed, k])
+            if mono is not None:
+                est = mono.estimate(data)
+                Q = mono.q_explore(est, gamma)
+                nA = mono.n_actions
+
+                def choose(s, Q=Q, rng=rng, nA=nA):
+                    if s >= len(Q) or rng.random() < epsilon:
+                        return int(rng.integers(nA))
+                    q = Q[s]
+                    return int(rng.choice(np.flatnonzero(q >= q.max() - 1e-12)))
+                ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
+            else:
+                ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources)
+                ep, _, st, _ = run_task_episode(env, phases, lambda i, c, x=ex, r=rng: x.act(i, c, r), [seed, k],
+                                                episode=k)
+            eps.append(ep)
+            n += st
+            sampled += int(np.sum(~np.isin(ep.phase, frozen))) if mono is None else st
+        TaskSamples.concat(eps).save(root / "samples.npz")
+    finally:
+        if own_env:
+            env.close()
+    return rows
+
+
+def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print):
+    models = build_task_models(data, phases, sources)
+    models.check()
+    pol = solve_task(models, gamma, report=report)
+    if report:
+        log(f"  forward-moving: {pol.forward_moving}")
+        log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
+    fb = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
+    nfb = [0]
+
+    def choose(i, c):
+        a = pol.tables[i][c]
+        if a < 0:
+            nfb[0] += 1
+            return fb.act(i, c, None, 0.0)
+        return int(a)
+    wins, steps, why = 0, 0, {}
+    for j in range(n_eps):
+        _, ok, st, r = run_task_episode(env, phases, choose, [seed, 1_000_000 + j], record=False)
+        wins += ok
+        steps += st
+        why[r] = why.get(r, 0) + 1
+    return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
+            "fallback_steps": nfb[0], "forward_moving": pol.forward_moving,
+            "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
+
+
+def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
+    import catmdp
+
+    est = mono.estimate(data)
+    M = est.to_mdp()
+    res = catmdp.value_iteration(M.to_float(), gamma, tol=1e-8)
+    policy = np.asarray(res.policy, np.int64)
+    table = np.where(policy >= 0, est.pairs[np.maximum(policy, 0), 1], -1) if len(est.pairs) else policy
+    Q = mono.q_explore(est, gamma)
+    nfb = [0]
+
+    def choose(s):
+        if s < len(table) and table[s] >= 0:
+            return int(table[s])
+        nfb[0] += 1
+        return int(np.argmax(Q[s])) if s < len(Q) else 0
+    wins, steps, why = 0, 0, {}
+    for j in range(n_eps):
+        _, ok, st, r = run_mono_episode(env, mono, choose, [seed, 1_000_000 + j], horizon, record=False)
+        wins += ok
+        steps += st
+        why[r] = why.get(r, 0) + 1
+    return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
+            "fallback_steps": nfb[0], "forward_moving": "", "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
+
+
+def _write(path, rows):
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(FIELDS), extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    atomic_write_bytes(Path(path), buf.getvalue().encode())
+
+
+def collect(out) -> list[dict]:
+    rows = []
+    for p in sorted(Path(out).glob("*/*/seed_*/curve.csv")):
+        with open(p, newline="") as fh:
+            rows += list(csv.DictReader(fh))
+    return rows
+
+
+def plot(out, rows, tasks):
+    from catmdp.plot import plot_curves
+
+    paths = []
+    for t in tasks:
+        curves = {}
+        for m in sorted({r["method"] for r in rows if r["task"] == t}):
+            per_seed = []
+            for s in sorted({r["seed"] for r in rows if r["task"] == t and r["method"] == m}):
+                rr = [r for r in rows if r["task"] == t and r["method"] == m and r["seed"] == s]
+                per_seed.append((np.array([float(r["train_steps"]) for r in rr]),
+                                 np.array([float(r["success_rate"]) for r in rr])))
+            curves[f"ours {m}"] = per_seed
+        if not curves:
+            continue
+        runs = list(ANCHOR_RUNS.get(t, {}).values())
+        p = Path(out) / f"{t}.png"
+        try:
+            fig = plot_curves(curves, p, anchors=True, anchor_runs=runs, title=f"{t}: ours vs the authors' runs")
+            paths.append(str(p))
+            # our budgets are ~1% of theirs: the same axes with a log x-axis as well
+            ax = fig.axes[0]
+            ax.set_xscale("log")
+            ax.set_xlim(left=1000)
+            q = Path(out) / f"{t}_logx.png"
+            fig.savefig(q, dpi=120, bbox_inches="tight")
+            paths.append(str(q))
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        except ImportError:
+            pass
+    return paths
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="robosuite section-4.2 study")
+    ap.add_argument("--tasks", default="stack")
+    ap.add_argument("--methods", default="compositional,baseline")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--seed0", type=int, default=0)
+    ap.add_argument("--out", default="/tmp/robosuite_study")
+    ap.add_argument("--eval-every", type=int, default=1000)
+    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--gamma", type=float, default=0.95)
+    ap.add_argument("--epsilon", type=float, default=0.1)
+    ap.add_argument("--lift-samples", default=None,
+                    help="Lift samples for reuse/recycle: a TaskSamples .npz or a SampleStore dir "
+                         f"(default OUT/lift/compositional/seed_K/samples.npz, else {LEGACY_LIFT})")
+    ap.add_argument("--no-report", action="store_true")
+    a = ap.parse_args(argv)
+    tasks = [t for t in a.tasks.split(",") if t]
+    methods = [m for m in a.methods.split(",") if m]
+    for t in tasks:
+        if t not in TASKS:
+            raise SystemExit(f"unknown task {t}")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for t in tasks:
+        for m in methods:
+            if m in ("reuse",) and t not in ("stack", "can") or m == "recycle" and t != "can":
+                print(f"skip {t}/{m} (not defined)")
+                continue
+            for s in range(a.seed0, a.seed0 + a.seeds):
+                lift = None
+                if m in ("reuse", "recycle"):
+                    cand = [a.lift_samples, out / "lift" / "compositional" / f"seed_{s}" / "samples.npz", LEGACY_LIFT]
+                    src = next((c for c in cand if c and Path(c).exists()), None)
+                    if src is None:
+                        raise SystemExit("reuse/recycle need Lift samples: run --tasks lift first")
+                    lift = load_lift_samples(src)
+                    print(f"[{t}/{m}/seed {s}] reusing {len(lift)} Lift samples from {src}")
+                run(t, m, s, a.steps, out, a.eval_every, a.eval_episodes, a.gamma, a.epsilon, lift,
+                    report=not a.no_report)
+    rows = collect(out)
+    _write(out / "curves.csv", rows)
+    print(json.dumps({"curves": str(out / "curves.csv"), "figures": plot(out, rows, tasks)}))
+    return 0

@@ -1,0 +1,871 @@
+"""The paper's whole experiment section (4.2) as chains of exact count MDPs.
+
+Tasks (robosuite name, zig-zag):
+
+- ``lift``  (Lift):             reach <- reached -> lift
+- ``stack`` (Stack):            reach <- reached -> lift <- raised -> place
+- ``nut``   (NutAssemblyRound): reach <- reached -> lift <- raised -> place
+- ``can``   (PickPlaceCan):     reach <- reached -> lift <- raised -> transport <- crossed -> place
+
+Every phase is a discretizer (continuous features -> cells, discrete action -> robosuite
+command, reward, goal test = the interface to the next phase, terminal cells).  Models
+are estimated from samples with ``samples.estimate`` (exact counts, ``MDP.from_counts``);
+each interface N_i is ``catmdp.subprocess(M_i, goal cells of phase i)`` (no actions: the
+goal cells are terminal in M_i) and N_i -> M_{i+1} sends every goal cell to the cell of
+M_{i+1} in which episodes observed at that goal cell started phase i+1 (the modal one;
+cells never observed go to the overall modal start cell).  With no actions in N_i both
+legs are genuine morphisms (``Morphism.check()`` passes); the composite is
+``catmdp.ZigZag(...)``, solved by ``catmdp.value_iteration``; the apex policy is pulled
+back to one action per cell and phase.
+
+Feature vector (``N_TASK_FEAT`` = 15 columns): ``discretize.FEATURES`` (hand xyz, object
+grasp point xyz, finger width, gripper command, table height, hand velocity) plus the
+*goal of the grasp point* xyz (Stack: on top of cube B; Nut: above the round peg,
+shifted by the handle-centre offset; Can: above the centre of the can's bin quadrant).
+No simulator is needed here; ``TaskEnv`` (robosuite, lazily) lives in this module too.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W
+from .samples import Estimate, estimate
+
+__all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
+           "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
+           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer"]
+
+N_TASK_FEAT = 15
+OBJ = slice(3, 6)
+GOAL = slice(12, 15)
+
+
+# ------------------------------------------------------------------ tasks
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    env_name: str
+    phases: tuple[str, ...]
+    raise_height: float
+    """Interface ``raised``: object grasp point above this height, relative to the table
+    column (Stack 0.84 m abs, table 0.80; Nut 0.90 m, table 0.82; Can 1.00 m, bin floor 0.80)."""
+    goal_dz: float = 0.0
+    """Height of the place goal of the grasp point above its target reference (see TaskEnv)."""
+
+
+TASKS = {
+    "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
+    "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045),
+    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15),
+    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
+}
+
+
+# ------------------------------------------------------------- phases
+class _Phase:
+    """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
+    goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon."""
+
+    horizon = 25
+
+    def abort(self, F, ctx) -> bool:
+        return False
+
+    def start(self, F, ctx) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class ReachPhase(_Phase):
+    d: ReachDiscretizer = field(default_factory=ReachDiscretizer)
+    horizon: int = 60
+    name: str = "reach"
+
+    grid = property(lambda s: s.d.grid)
+    n_cells = property(lambda s: s.d.n_cells)
+    n_actions = property(lambda s: s.d.n_actions)
+
+    def cells(self, F):
+        return self.d.cells(np.atleast_2d(F)[:, :12])
+
+    def command(self, a, F, ctx):
+        return self.d.command(a)
+
+    def action_name(self, a):
+        return self.d.action_name(a)
+
+    def reward(self, F, F2, succ2):
+        return self.d.reward(np.atleast_2d(F)[:, :12], np.atleast_2d(F2)[:, :12])
+
+    def goal(self, F, succ=None):
+        return self.d.is_goal(np.atleast_2d(F)[:, :12])
+
+    def terminal_cells(self):
+        return (self.d.goal_cell,)
+
+
+@dataclass(frozen=True)
+class RaiseDiscretizer(LiftDiscretizer):
+    """The lift MDP with the interface ``raised`` (object above ``raise_height`` over the
+    table column) instead of Lift's success; the object-height edges contain the threshold,
+    so ``raised`` is a union of cells (terminal).  For ``raise_height`` 0.04 it is Lift's."""
+
+    raise_height: float = 0.04
+
+    def __post_init__(self):
+        if self.raise_height not in self.edges_zo:
+            object.__setattr__(self, "edges_zo", tuple(sorted(set(self.edges_zo) | {self.raise_height})))
+
+    def is_success(self, F):
+        F = np.atleast_2d(F)
+        return F[:, 5] > F[:, TABLE] + self.raise_height
+
+
+def raise_edges(h: float) -> tuple[float, ...]:
+    """Lift's object-height edges below ``h``, then 2 cm steps from 0.06 up to ``h`` (the can
+    is raised 14 cm from rest: one 10 cm bin hid all progress; measured, see docs)."""
+    base = {0.012, 0.026, 0.032, 0.04, 0.06}
+    steps = {round(x, 3) for x in np.arange(0.08, h - 1e-9, 0.02)}
+    return tuple(sorted({e for e in base | steps if e < h} | {h}))
+
+
+@dataclass(frozen=True)
+class LiftPhase(_Phase):
+    d: RaiseDiscretizer = field(default_factory=RaiseDiscretizer)
+    horizon: int = 25
+    xy_abort: float = 0.03
+    last: bool = False
+    """Lift is the last phase (task Lift): its goal is robosuite's success."""
+    name: str = "lift"
+
+    grid = property(lambda s: s.d.grid)
+    n_cells = property(lambda s: s.d.n_cells)
+    n_actions = property(lambda s: s.d.n_actions)
+
+    def cells(self, F):
+        return self.d.cells(F)
+
+    def start(self, F, ctx):
+        ctx["hold_xy"] = np.asarray(F)[0:2].copy()
+
+    def command(self, a, F, ctx):
+        return self.d.command(a, F, ctx.get("hold_xy"))
+
+    def action_name(self, a):
+        return self.d.action_name(a)
+
+    def reward(self, F, F2, succ2):
+        F, F2 = np.atleast_2d(F), np.atleast_2d(F2)
+        r = np.abs(F[:, 2] - F[:, 5]) - np.abs(F2[:, 2] - F2[:, 5]) + (F2[:, 2] - F[:, 2])
+        return r + self.d.task_reward * self.d.is_success(F2)
+
+    def goal(self, F, succ=None):
+        return self.d.is_success(F)
+
+    def terminal_cells(self):
+        g = self.d.grid
+        b = g.unravel(np.arange(g.n_cells))
+        lo = np.concatenate([[-np.inf], np.asarray(self.d.edges_zo)])[b[:, 0]]
+        return tuple(np.flatnonzero(lo >= self.d.raise_height - 1e-12).tolist())
+
+    def abort(self, F, ctx):
+        return bool(np.linalg.norm(np.asarray(F)[0:2] - np.asarray(F)[3:5]) > self.xy_abort)
+
+
+def _moves(mags, gripper):
+    out = []
+    for m in mags:
+        for axis in range(3):
+            for s in (1.0, -1.0):
+                v = np.zeros(4)
+                v[axis] = s * m
+                v[3] = gripper
+                out.append(v)
+    return out
+
+
+def _move_name(v):
+    if not np.any(v[:3]):
+        return "open" if v[3] < 0 else "stay"
+    axis = int(np.flatnonzero(v[:3])[0])
+    return f"{'+' if v[axis] > 0 else '-'}{'xyz'[axis]}*{abs(v[axis]):g}"
+
+
+@dataclass(frozen=True)
+class TransportDiscretizer(_Phase):
+    """M_t (Can): state the hand position p_r (absolute, m), actions hand displacements
+    with the gripper held closed, reward y' - y (+ ``task_reward`` on ``crossed``);
+    ``crossed`` = hand y > ``cross_y`` (the table's centre line, 0.03), a union of cells.
+    Abort (failure) when the object leaves the hand (> ``drop_dist``)."""
+
+    edges_x: tuple[float, ...] = (0.0, 0.1, 0.2)
+    edges_y: tuple[float, ...] = (-0.3, -0.2, -0.1, -0.03, 0.03)
+    edges_z: tuple[float, ...] = (0.95, 1.0, 1.05, 1.1, 1.2)
+    magnitudes: tuple[float, ...] = (1.0, 0.5)
+    cross_y: float = 0.03
+    task_reward: float = 10.0
+    drop_dist: float = 0.06
+    horizon: int = 30
+    name: str = "transport"
+
+    @property
+    def grid(self):
+        return Grid((self.edges_x, self.edges_y, self.edges_z), ("x", "y", "z"))
+
+    n_cells = property(lambda s: s.grid.n_cells)
+
+    @property
+    def moves(self):
+        return np.asarray(_moves(self.magnitudes, 1.0))
+
+    n_actions = property(lambda s: len(s.moves))
+
+    def action_name(self, a):
+        return _move_name(self.moves[a])
+
+    def cells(self, F):
+        return self.grid.cells(np.atleast_2d(F)[:, HAND])
+
+    def command(self, a, F, ctx):
+        return self.moves[int(a)].copy()
+
+    def reward(self, F, F2, succ2):
+        F, F2 = np.atleast_2d(F), np.atleast_2d(F2)
+        return F2[:, 1] - F[:, 1] + self.task_reward * self.goal(F2)
+
+    def goal(self, F, succ=None):
+        return np.atleast_2d(F)[:, 1] > self.cross_y
+
+    def terminal_cells(self):
+        b = self.grid.unravel(np.arange(self.n_cells))
+        lo = np.concatenate([[-np.inf], np.asarray(self.edges_y)])[b[:, 1]]
+        return tuple(np.flatnonzero(lo >= self.cross_y).tolist())
+
+    def abort(self, F, ctx):
+        F = np.asarray(F)
+        return bool(np.linalg.norm(F[0:3] - F[3:6]) > self.drop_dist)
+
+    nominal_gain: float = 0.04
+
+    def nominal_prior(self):
+        """Exploration prior for unsampled pairs: the hand moves by ``nominal_gain`` x command
+        from the cell centre; reward y' - y (+ task reward on crossing)."""
+        c = self.grid.center(np.arange(self.n_cells))
+        nxt = c[:, None, :] + self.nominal_gain * self.moves[None, :, :3]
+        c2 = self.grid.cells(nxt.reshape(-1, 3)).reshape(self.n_cells, self.n_actions)
+        rew = nxt[:, :, 1] - c[:, None, 1] + self.task_reward * (nxt[:, :, 1] > self.cross_y)
+        return ("nominal", c2, rew)
+
+
+@dataclass(frozen=True)
+class PlaceDiscretizer(_Phase):
+    """M_p: state the object - goal offset (3 axes, nonuniform, fine near 0), the finger
+    width and the gripper's accumulated command (the hand is the object while holding:
+    the hand - object offset is dropped); actions hand displacements with the gripper
+    closed, plus ``open`` (Delta w: no motion, gripper -1).  Reward ||d|| - ||d'|| plus
+    ``task_reward`` on robosuite's success (the last phase: its goal is the task's success).
+    Abort when the object fell (below ``fall_z`` over the table) without success."""
+
+    edges_xy: tuple[float, ...] = (-0.10, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.10)
+    edges_z: tuple[float, ...] = (-0.06, -0.03, -0.01, 0.01, 0.03, 0.08)
+    edges_w: tuple[float, ...] = (0.075,)
+    edges_cmd: tuple[float, ...] = (0.0,)
+    magnitudes: tuple[float, ...] = (1.0, 0.3)
+    task_reward: float = 10.0
+    fall_z: float = 0.02
+    horizon: int = 30
+    name: str = "place"
+
+    @property
+    def grid(self):
+        return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd),
+                    ("dx", "dy", "dz", "w", "cmd"))
+
+    n_cells = property(lambda s: s.grid.n_cells)
+
+    @property
+    def moves(self):
+        return np.asarray(_moves(self.magnitudes, 1.0) + [np.array([0.0, 0.0, 0.0, -1.0])])
+
+    n_actions = property(lambda s: len(s.moves))
+
+    def action_name(self, a):
+        return _move_name(self.moves[a])
+
+    def offset(self, F):
+        F = np.atleast_2d(F)
+        return F[:, OBJ] - F[:, GOAL]
+
+    def cells(self, F):
+        F = np.atleast_2d(F)
+        return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
+
+    def command(self, a, F, ctx):
+        return self.moves[int(a)].copy()
+
+    def reward(self, F, F2, succ2):
+        d0 = np.linalg.norm(self.offset(F), axis=1)
+        d1 = np.linalg.norm(self.offset(F2), axis=1)
+        return d0 - d1 + self.task_reward * np.asarray(succ2, dtype=np.float64)
+
+    def goal(self, F, succ=None):
+        return np.asarray(succ, dtype=bool).reshape(-1)
+
+    def terminal_cells(self):
+        return ()
+
+    def abort(self, F, ctx):
+        F = np.asarray(F)
+        return bool(F[5] < F[TABLE] + self.fall_z)
+
+    nominal_gain: float = 0.04
+    release_box: tuple[float, float] = (0.015, 0.03)
+    """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
+    (xy, z) of the goal, -0.5 elsewhere."""
+
+    def nominal_prior(self):
+        """Exploration prior for unsampled pairs (the object moves with the hand: the offset
+        moves by ``nominal_gain`` x command from the cell centre, distance reward; ``open``
+        see ``release_box``), as ``loop.Explorer``'s reach prior."""
+        n = self.n_cells
+        c = self.grid.center(np.arange(n))
+        c2, rew = np.empty((n, self.n_actions), np.int64), np.empty((n, self.n_actions))
+        for a, m in enumerate(self.moves):
+            x = c.copy()
+            x[:, :3] += self.nominal_gain * m[:3]
+            c2[:, a] = self.grid.cells(x)
+            rew[:, a] = np.linalg.norm(c[:, :3], axis=1) - np.linalg.norm(x[:, :3], axis=1)
+            if not np.any(m[:3]):
+                near = (np.abs(c[:, :2]).max(axis=1) < self.release_box[0]) & (np.abs(c[:, 2]) < self.release_box[1])
+                c2[:, a] = np.arange(n)
+                rew[:, a] = np.where(near, self.task_reward, -0.5)
+        return ("nominal", c2, rew)
+
+
+WIDE_XY = (-0.30, -0.20, -0.10, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.10, 0.20, 0.30)
+"""Place xy edges for Can: the can crosses the centre line ~0.37 m short of its bin quadrant."""
+
+
+def phases_for(task: str | TaskSpec, **over) -> tuple:
+    """The phase objects of a task (defaults; ``over[name]`` replaces one)."""
+    spec = TASKS[task] if isinstance(task, str) else task
+    out = []
+    for i, p in enumerate(spec.phases):
+        if p in over:
+            out.append(over[p])
+        elif p == "reach":
+            out.append(ReachPhase())
+        elif p == "lift":
+            h = spec.raise_height
+            out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
+                                                  LiftDiscretizer().edges_zo, raise_height=h),
+                                 last=(i == len(spec.phases) - 1)))
+        elif p == "transport":
+            out.append(TransportDiscretizer())
+        elif p == "place":
+            # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
+            # ~0.37 m short of it: release prior box 6 cm, horizon 40 (measured, see docs)
+            out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=40)
+                       if spec.name == "can" else PlaceDiscretizer())
+        else:
+            raise ValueError(p)
+    return tuple(out)
+
+
+# ------------------------------------------------------------- samples
+@dataclass
+class TaskSamples:
+    """Samples (one per simulator step) of one task: features before/after (15 columns),
+    the phase index, the action within the phase, robosuite's success after the step,
+    and the episode index (to find phase switches)."""
+
+    F: np.ndarray
+    F2: np.ndarray
+    phase: np.ndarray
+    action: np.ndarray
+    success: np.ndarray
+    episode: np.ndarray
+
+    KEYS = ("F", "F2", "phase", "action", "success", "episode")
+
+    @classmethod
+    def empty(cls):
+        return cls(np.zeros((0, N_TASK_FEAT)), np.zeros((0, N_TASK_FEAT)), np.zeros(0, np.int8),
+                   np.zeros(0, np.int16), np.zeros(0, bool), np.zeros(0, np.int64))
+
+    def __len__(self):
+        return len(self.phase)
+
+    @classmethod
+    def concat(cls, parts):
+        parts = [p for p in parts if p is not None]
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in cls.KEYS))
+
+    def select(self, mask):
+        return TaskSamples(*(getattr(self, k)[mask] for k in self.KEYS))
+
+    def save(self, path):
+        import io
+        from pathlib import Path
+
+        from .samples import atomic_write_bytes
+
+        buf = io.BytesIO()
+        np.savez(buf, **{k: getattr(self, k) for k in self.KEYS})
+        atomic_write_bytes(Path(path), buf.getvalue())
+
+    @classmethod
+    def load(cls, path):
+        with np.load(path, allow_pickle=False) as z:
+            return cls(*(z[k] for k in cls.KEYS))
+
+    @classmethod
+    def from_lift_store(cls, root, limit_steps: int | None = None):
+        """Samples of the original Lift study (``SampleStore``, 12 feature columns): the goal
+        columns are NaN (reach and lift never read them)."""
+        from .samples import SampleStore
+
+        store = SampleStore(root)
+        parts, n = [], 0
+        for k, ep in enumerate(store.episodes()):
+            if ep != k or (limit_steps is not None and n >= limit_steps):
+                break
+            s, _ = store.read(ep)
+            pad = lambda X: np.hstack([X, np.full((len(X), N_TASK_FEAT - X.shape[1]), np.nan)])  # noqa: E731
+            parts.append(cls(pad(s.F), pad(s.F2), s.phase.astype(np.int8), s.action.astype(np.int16),
+                             s.success.astype(bool), np.full(len(s), k, np.int64)))
+            n += len(s)
+        return cls.concat(parts)
+
+
+def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6) -> Estimate:
+    m = data.phase == i
+    F, F2 = data.F[m], data.F2[m]
+    c, c2 = ph.cells(F), ph.cells(F2)
+    r = ph.reward(F, F2, data.success[m])
+    return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
+                    exclude_cells=ph.terminal_cells())
+
+
+def switch_cells(data: TaskSamples, i: int, phases) -> tuple[np.ndarray, np.ndarray]:
+    """(goal cell of phase i, start cell of phase i+1) at every observed switch i -> i+1."""
+    ph = data.phase
+    idx = np.flatnonzero((ph[:-1] == i) & (ph[1:] == i + 1) & (data.episode[:-1] == data.episode[1:]))
+    # the last sample of phase i ends where phase i+1 starts (F2 of i == F of i+1)
+    if len(idx) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return phases[i].cells(data.F2[idx]), phases[i + 1].cells(data.F[idx + 1])
+
+
+# -------------------------------------------------------------- models
+@dataclass
+class TaskModels:
+    phases: tuple
+    mdps: list
+    ests: list
+    interfaces: list  # (N_i -> M_i, N_i -> M_{i+1})
+
+    def check(self):
+        for a, b in self.interfaces:
+            a.check()
+            b.check()
+
+    def zigzag(self):
+        import catmdp
+
+        return catmdp.ZigZag(components=list(self.mdps), interfaces=[tuple(p) for p in self.interfaces])
+
+
+def build_task_models(data: TaskSamples, phases, sources: dict | None = None,
+                      max_denominator=10**6) -> TaskModels:
+    """Exact MDPs per phase; ``sources[i]`` replaces the samples of phase i (reuse: another
+    task's samples, already re-indexed to phase i) or is added to them (``("add", samples)``:
+    recycle)."""
+    import catmdp
+
+    sources = sources or {}
+    ests, mdps = [], []
+    for i, ph in enumerate(phases):
+        src = sources.get(i)
+        if src is None:
+            d = data
+        elif isinstance(src, tuple) and src[0] == "add":
+            d = TaskSamples.concat([src[1], data])
+        else:
+            d = src
+        e = phase_estimate(d, i, ph, max_denominator)
+        ests.append(e)
+        mdps.append(e.to_mdp())
+    ifs = []
+    for i in range(len(phases) - 1):
+        goal = list(phases[i].terminal_cells())
+        inc = catmdp.subprocess(mdps[i], goal)
+        N = inc.source
+        if N.n_actions:
+            raise AssertionError(f"phase {i}: goal cells must be terminal")
+        gc, sc = switch_cells(TaskSamples.concat([sources.get(i + 1) if not isinstance(sources.get(i + 1), tuple)
+                                                  else sources[i + 1][1], data]), i, phases)
+        f = _modal_map(np.asarray(inc.f), gc, sc, phases[i + 1])
+        ifs.append((inc, catmdp.Morphism(N, mdps[i + 1], f, np.zeros(0, dtype=np.int64))))
+    return TaskModels(tuple(phases), mdps, ests, ifs)
+
+
+def _modal_map(goal_cells, gc, sc, nxt) -> np.ndarray:
+    if len(sc):
+        vals, cnt = np.unique(sc, return_counts=True)
+        default = int(vals[np.argmax(cnt)])
+    else:
+        default = int(getattr(nxt, "default_start", 0))
+    out = np.full(len(goal_cells), default, dtype=np.int64)
+    for k, g in enumerate(goal_cells):
+        m = gc == g
+        if m.any():
+            v, c = np.unique(sc[m], return_counts=True)
+            out[k] = int(v[np.argmax(c)])
+    return out
+
+
+@dataclass
+class TaskPolicy:
+    tables: list          # per phase: action per cell (-1: none)
+    values: list
+    report: object = None  # Theorem3Report or None
+    forward_moving: bool | None = None
+
+
+def _pull(leg, est, policy, V, n):
+    from .model import _pullback
+
+    return _pullback(leg, est, policy, V, n)
+
+
+def solve_task(models: TaskModels, gamma=0.95, mode="composite", report=False) -> TaskPolicy:
+    """Compose (``catmdp.ZigZag``) and solve: ``composite`` = value iteration on C_n;
+    ``stitched`` = each component alone, ``catmdp.stitched_policy``.  ``report``: also run
+    ``catmdp.check_theorem3(Z, gamma, exact=False)`` and the forward-moving check."""
+    import catmdp
+
+    zz = models.zigzag()
+    comp = zz.composite()
+    if mode == "composite":
+        res = catmdp.value_iteration(comp.apex.to_float(), gamma, tol=1e-8)
+        V, pol = np.asarray(res.values, float), np.asarray(res.policy, np.int64)
+    elif mode == "stitched":
+        pis, Vs = [], []
+        for M in models.mdps:
+            r = catmdp.value_iteration(M.to_float(), gamma, tol=1e-8)
+            pis.append(np.asarray(r.policy, np.int64))
+            Vs.append(np.asarray(r.values, float))
+        pol, _ = catmdp.stitched_policy(zz, pis)
+        V = np.zeros(comp.apex.n_states)
+        for leg, v in zip(comp.legs, Vs):
+            V[np.asarray(leg.f)] = v
+    else:
+        raise ValueError(mode)
+    tables, values = [], []
+    for leg, e, M in zip(comp.legs, models.ests, models.mdps):
+        t, v = _pull(leg, e, pol, V, M.n_states)
+        tables.append(t)
+        values.append(v)
+    out = TaskPolicy(tables, values, forward_moving=bool(zz.is_forward_moving()))
+    if report:
+        out.report = catmdp.check_theorem3(zz, gamma, exact=False)
+    return out
+
+
+# ---------------------------------------------------------- exploration
+class PhaseExplorer:
+    """Greedy in the empirical model of each phase; unsampled pairs are optimistic
+    (``v_max``), except reach (the nominal displacement prior of ``loop.Explorer``) and,
+    with ``nominal=True`` (default), transport and place (their ``nominal_prior``).  Also the evaluation fallback where a model has no action."""
+
+    def __init__(self, data: TaskSamples, phases, gamma=0.95, epsilon=0.1, sources=None, frozen=(),
+                 nominal=True):
+        from .loop import Explorer, StudyConfig
+
+        self.phases, self.epsilon = phases, epsilon
+        sources = sources or {}
+        self.q = []
+        for i, ph in enumerate(phases):
+            src = sources.get(i)
+            d = data if src is None else (TaskSamples.concat([src[1], data]) if isinstance(src, tuple) else src)
+            est = phase_estimate(d, i, ph)
+            shim = Explorer.__new__(Explorer)
+            shim.cfg = StudyConfig(reach=ph.d if isinstance(ph, ReachPhase) else ReachDiscretizer(), gamma=gamma)
+            if isinstance(ph, ReachPhase):
+                prior = shim._reach_prior()
+            elif nominal and hasattr(ph, "nominal_prior"):
+                prior = ph.nominal_prior()
+            else:
+                prior = ("optimistic", getattr(ph, "task_reward", 10.0) + 0.1)
+            self.q.append(shim._solve(est, prior, terminal=list(ph.terminal_cells())))
+
+    def act(self, i, cell, rng, epsilon=None):
+        q = self.q[i][cell]
+        eps = self.epsilon if epsilon is None else epsilon
+        if rng is not None and rng.random() < eps:
+            return int(rng.integers(len(q)))
+        best = np.flatnonzero(q >= q.max() - 1e-12)
+        return int(best[0]) if rng is None else int(rng.choice(best))
+
+
+def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
+    """One episode through the phase chain: switch to phase i+1 when phase i's goal holds;
+    stop at robosuite's success, a phase horizon or a phase abort.
+    Returns (TaskSamples, success, steps, reason)."""
+    env.reset(episode_seed)
+    F = env.feature_vector()
+    i, t, ctx = 0, 0, {}
+    rows = {k: [] for k in ("F", "F2", "phase", "action", "success")}
+    success, steps, reason = False, 0, "success"
+    phases[0].start(F, ctx)
+    while True:
+        while i < len(phases) - 1 and phases[i].goal(F, [False])[0]:
+            i, t = i + 1, 0
+            phases[i].start(F, ctx)
+        ph = phases[i]
+        if t >= ph.horizon:
+            reason = f"{ph.name}_horizon"
+            break
+        if ph.abort(F, ctx):
+            reason = f"{ph.name}_abort"
+            break
+        cell = int(ph.cells(F)[0])
+        a = int(choose(i, cell))
+        env.step(ph.command(a, F, ctx))
+        steps += 1
+        t += 1
+        F2 = env.feature_vector()
+        success = env.success()
+        if record:
+            for k, v in (("F", F), ("F2", F2), ("phase", i), ("action", a), ("success", success)):
+                rows[k].append(v)
+        F = F2
+        if success:
+            break
+    n = len(rows["phase"])
+    s = TaskSamples(np.asarray(rows["F"]).reshape(-1, N_TASK_FEAT), np.asarray(rows["F2"]).reshape(-1, N_TASK_FEAT),
+                    np.asarray(rows["phase"], np.int8), np.asarray(rows["action"], np.int16),
+                    np.asarray(rows["success"], bool), np.full(n, episode, np.int64))
+    return s, success, steps, reason
+
+
+# ------------------------------------------------------------ baseline
+class Monolithic:
+    """The paper's baseline: one discretized MDP of the whole task.  State = the product of
+    all phases' cells (same bins), only observed products get an index; actions = the union
+    of the phases' actions (lift actions hold x, y at the hand position where the last run
+    of lift actions began); reward = the dense reward of the stage the state is in (stage
+    read from the features: the first phase whose goal does not hold) plus the task
+    rewards; terminal = robosuite's success.  Exploration: greedy in the empirical model,
+    unsampled (state, action) optimistic (R-max)."""
+
+    def __init__(self, phases):
+        self.phases = phases
+        self.offsets = np.cumsum([0] + [p.n_actions for p in phases])
+        self.n_actions = int(self.offsets[-1])
+        self.index: dict = {}
+
+    def keys(self, F):
+        F = np.atleast_2d(F)
+        return np.stack([p.cells(F) for p in self.phases], axis=1)
+
+    def states(self, F, grow=True):
+        out = []
+        for k in map(tuple, self.keys(F).tolist()):
+            if k not in self.index:
+                if not grow:
+                    out.append(-1)
+                    continue
+                self.index[k] = len(self.index)
+            out.append(self.index[k])
+        return np.asarray(out, dtype=np.int64)
+
+    def stage(self, F):
+        F = np.atleast_2d(F)
+        st = np.zeros(len(F), dtype=np.int64)
+        done = np.ones(len(F), dtype=bool)
+        for i, p in enumerate(self.phases[:-1]):
+            done &= p.goal(F, np.zeros(len(F), bool))
+            st[done] = i + 1
+        return st
+
+    def split(self, a):
+        i = int(np.searchsorted(self.offsets, a, side="right") - 1)
+        return i, int(a - self.offsets[i])
+
+    def command(self, a, F, ctx):
+        i, b = self.split(a)
+        if i != ctx.get("last_phase"):
+            self.phases[i].start(F, ctx)
+            ctx["last_phase"] = i
+        return self.phases[i].command(b, F, ctx)
+
+    def reward(self, F, F2, succ2):
+        st = self.stage(F)
+        r = np.zeros(len(st))
+        for i, p in enumerate(self.phases):
+            m = st == i
+            if m.any():
+                r[m] = p.reward(np.atleast_2d(F)[m], np.atleast_2d(F2)[m], np.asarray(succ2)[m])
+        last = self.phases[-1]
+        if len(self.phases) > 1:  # the last phase's own reward includes success; others do not
+            m = st != len(self.phases) - 1
+            r[m] += getattr(last, "task_reward", 10.0) * np.asarray(succ2, float)[m]
+        return r
+
+    def estimate(self, data: TaskSamples):
+        s, s2 = self.states(data.F), self.states(data.F2)
+        n = len(self.index)
+        ok = ~np.asarray(data.success_before, bool) if hasattr(data, "success_before") else np.ones(len(s), bool)
+        return estimate(s[ok], data.action[ok].astype(np.int64), s2[ok],
+                        self.reward(data.F, data.F2, data.success)[ok], n, self.n_actions)
+
+    def q_explore(self, est, gamma=0.95, v_max=10.1, terminal=(), iters=300):
+        nC, nA = est.n_cells, est.n_actions
+        Q = np.full((nC, nA), v_max)
+        if not len(est.pairs):
+            return Q
+        P = sp.csr_array(est.counts.astype(np.float64) / np.maximum(est.n, 1)[:, None])
+        rows = est.pairs[:, 0] * nA + est.pairs[:, 1]
+        term = np.zeros(nC, bool)
+        term[list(terminal)] = True
+        V = np.zeros(nC)
+        for _ in range(iters):
+            Q[:] = v_max
+            Q.ravel()[rows] = est.R_float + gamma * (P @ V)
+            V2 = Q.max(axis=1)
+            V2[term] = 0
+            if np.max(np.abs(V2 - V)) < 1e-6:
+                break
+            V = V2
+        return Q
+
+
+def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, record=True, episode=0):
+    env.reset(episode_seed)
+    F = env.feature_vector()
+    ctx: dict = {}
+    rows = {k: [] for k in ("F", "F2", "action", "success")}
+    success, steps, reason = False, 0, "horizon"
+    for _ in range(horizon):
+        s = int(mono.states(F[None], grow=True)[0])
+        a = int(choose(s))
+        env.step(mono.command(a, F, ctx))
+        steps += 1
+        F2 = env.feature_vector()
+        success = env.success()
+        if record:
+            for k, v in (("F", F), ("F2", F2), ("action", a), ("success", success)):
+                rows[k].append(v)
+        F = F2
+        if success:
+            reason = "success"
+            break
+    n = len(rows["action"])
+    return TaskSamples(np.asarray(rows["F"]).reshape(-1, N_TASK_FEAT), np.asarray(rows["F2"]).reshape(-1, N_TASK_FEAT),
+                       np.zeros(n, np.int8), np.asarray(rows["action"], np.int16), np.asarray(rows["success"], bool),
+                       np.full(n, episode, np.int64)), success, steps, reason
+
+
+# -------------------------------------------------------------- simulator
+class TaskEnv:
+    """robosuite Stack / NutAssemblyRound / PickPlaceCan / Lift with the 15-column feature
+    vector (``LiftEnv``'s 12 with the task's grasp point as the object, plus its goal).
+    Grasp point: Lift cube / Stack cube A / the round nut's handle site / the can body.
+    Goal: Stack cube B + (0, 0, 0.045) (cube A's centre when stacked); Nut: the round peg
+    (peg2) xy and z = table + 0.15 (above the peg top, 0.95 m), shifted by handle - nut
+    centre; Can: centre of the can's bin-2 quadrant at z = bin floor + 0.2."""
+
+    def __init__(self, task: str, seed: int = 0):
+        from .env import EnvConfig, LiftEnv, silence_robosuite_macros
+
+        silence_robosuite_macros()
+        import robosuite
+        from robosuite.controllers import load_part_controller_config
+        from robosuite.controllers.composite.composite_controller_factory import (
+            refactor_composite_controller_config,
+        )
+
+        self.spec = TASKS[task]
+        part = load_part_controller_config(default_controller="OSC_POSITION")
+        ctrl = refactor_composite_controller_config(part, "Panda", ["right"])
+        env = robosuite.make(self.spec.env_name, robots="Panda", controller_configs=ctrl, has_renderer=False,
+                             has_offscreen_renderer=False, use_camera_obs=False, control_freq=10, horizon=1000,
+                             hard_reset=False, ignore_done=True, seed=seed)
+        inner = LiftEnv.__new__(LiftEnv)
+        inner.config, inner.env, inner.robot = EnvConfig(env_seed=seed), env, env.robots[0]
+        inner.steps = inner.resets = 0
+        inner.obs = None
+        self.inner = inner
+        self.env = env
+        if task in ("lift",):
+            self.table_z = float(env.model.mujoco_arena.table_offset[2])
+        elif task == "stack":
+            self.table_z = float(env.model.mujoco_arena.table_offset[2])
+        elif task == "nut":
+            self.table_z = float(env.table_offset[2])
+        else:
+            self.table_z = float(env.bin1_pos[2])
+        inner.table_z = self.table_z
+        inner.env.cube_body_id = self._obj_body()  # LiftEnv._ids reads cube_body_id
+
+    def _obj_body(self):
+        e = self.env
+        if self.spec.name == "lift":
+            return e.cube_body_id
+        if self.spec.name == "stack":
+            return e.cubeA_body_id
+        if self.spec.name == "nut":
+            return e.obj_body_id[e.nuts[e.nut_id].name]
+        return e.obj_body_id["Can"]
+
+    steps = property(lambda s: s.inner.steps)
+
+    def reset(self, episode_seed=None):
+        return self.inner.reset(episode_seed)
+
+    def step(self, a):
+        return self.inner.step(a)
+
+    def success(self):
+        return bool(self.env._check_success())
+
+    def feature_vector(self):
+        F = self.inner.feature_vector()  # hand, object body, w, cmd, table, vel
+        e, d = self.env, self.env.sim.data
+        body = F[3:6].copy()
+        if self.spec.name == "nut":
+            nut = e.nuts[e.nut_id]
+            F[3:6] = d.site_xpos[e.sim.model.site_name2id(nut.important_sites["handle"])]
+        grasp = F[3:6]
+        if self.spec.name == "lift":
+            goal = body + np.array([0, 0, 0.04])
+        elif self.spec.name == "stack":
+            goal = d.body_xpos[e.cubeB_body_id] + np.array([0, 0, self.spec.goal_dz])
+        elif self.spec.name == "nut":
+            peg = d.body_xpos[e.peg2_body_id]
+            goal = np.array([peg[0], peg[1], self.table_z + self.spec.goal_dz]) + (grasp - body) * np.array([1, 1, 0])
+        else:
+            tgt = e.target_bin_placements[e.object_to_id["can"]]
+            goal = np.array([tgt[0], tgt[1], self.table_z + self.spec.goal_dz])
+        return np.concatenate([F, goal])
+
+    def close(self):
+        self.inner.close()
+
+
+def timed(fn, *a, **k):
+    t = time.time()
+    out = fn(*a, **k)
+    return out, time.time() - t
+
+
+_ = replace  # re-exported helper for configs

@@ -1,0 +1,242 @@
+"""Unit tests of the section-4.2 tasks (robosuite_bridge.tasks / study) on synthetic
+samples and a point-mass fake environment: no simulator (passes without robosuite)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robosuite_bridge.tasks import (
+    N_TASK_FEAT,
+    TASKS,
+    LiftPhase,
+    Monolithic,
+    PlaceDiscretizer,
+    RaiseDiscretizer,
+    TaskSamples,
+    TransportDiscretizer,
+    build_task_models,
+    phases_for,
+    run_task_episode,
+    solve_task,
+    switch_cells,
+)
+
+catmdp = pytest.importorskip("catmdp")
+TABLE = 0.8
+
+
+def fv(hand, obj, w=0.08, cmd=-1.0, goal=(0.05, -0.05, TABLE + 0.065)):
+    return np.r_[np.asarray(hand, float), np.asarray(obj, float), w, cmd, TABLE, 0.0, 0.0, 0.0, np.asarray(goal, float)]
+
+
+# ----------------------------------------------------------- discretizers
+@pytest.mark.parametrize("task", ["stack", "nut", "can"])
+def test_raised_is_a_union_of_terminal_lift_cells(task):
+    ph = phases_for(task)[1]
+    assert isinstance(ph, LiftPhase) and ph.d.raise_height in ph.d.edges_zo
+    h = TASKS[task].raise_height
+    rng = np.random.default_rng(0)
+    term = set(ph.terminal_cells())
+    for z in rng.uniform(0.0, h + 0.1, 300):
+        F = fv([0, 0, TABLE + z], [0, 0, TABLE + z], 0.047, 1.0)
+        assert bool(ph.goal(F)[0]) == (int(ph.cells(F)[0]) in term) == (z > h)
+
+
+def test_lift_task_keeps_the_original_lift_bins():
+    ph = phases_for("lift")[1]
+    from robosuite_bridge.discretize import LiftDiscretizer
+
+    assert ph.d.edges_zo == LiftDiscretizer().edges_zo and ph.last
+    assert RaiseDiscretizer(raise_height=0.07).edges_zo.count(0.07) == 1
+
+
+def test_transport_crossed_is_hand_y_above_centre_line():
+    T = TransportDiscretizer()
+    term = set(T.terminal_cells())
+    for y in np.linspace(-0.3, 0.3, 121):
+        F = fv([0.1, y, 1.0], [0.1, y, 1.0])
+        assert bool(T.goal(F)[0]) == (y > 0.03) == (int(T.cells(F)[0]) in term)
+    assert all(m[3] == 1.0 for m in T.moves)  # gripper held closed
+    F, F2 = fv([0.1, 0.0, 1.0], [0.1, 0.0, 1.0]), fv([0.1, 0.05, 1.0], [0.1, 0.05, 1.0])
+    assert T.reward(F, F2, [False])[0] == pytest.approx(0.05 + 10.0)
+
+
+def test_place_state_actions_and_reward():
+    P = PlaceDiscretizer()
+    assert P.n_actions == 13 and P.action_name(12) == "open" and P.moves[12].tolist() == [0, 0, 0, -1]
+    g = np.array([0.05, -0.05, TABLE + 0.065])
+    at = fv(g, g, 0.04, 1.0)
+    assert P.offset(at).tolist() == [[0.0, 0.0, 0.0]]
+    assert P.grid.n_cells == 9 * 9 * 7 * 2 * 2
+    far = fv(g + [0.03, 0, 0], g + [0.03, 0, 0], 0.04, 1.0)
+    assert P.reward(far, at, [True])[0] == pytest.approx(0.03 + 10.0)
+    assert P.cells(far)[0] != P.cells(at)[0]
+
+
+# ------------------------------------------------------------ fake envs
+class FakeStack:
+    """Point mass: the hand moves 2 cm per unit command; closing near the object for 2
+    steps grasps it; opening while holding drops it: stacked (success) when within 1.5 cm
+    of the goal in xy and above the goal height - 1 cm, else onto the table."""
+
+    def __init__(self, goal=(0.05, -0.05, TABLE + 0.065), can=False):
+        self.goal0, self.can = np.asarray(goal, float), can
+        self.steps = 0
+
+    def reset(self, seed=None):
+        rng = np.random.default_rng(seed)
+        self.obj = np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03) - (0.2 if self.can else 0),
+                             TABLE + 0.021])
+        self.hand = self.obj + np.array([-0.06, 0.0, 0.1])
+        self.cmd, self.grasp, self.done = -1.0, 0, False
+
+    def step(self, a):
+        a = np.asarray(a, float)
+        self.hand = self.hand + 0.02 * a[:3]
+        self.hand[2] = max(self.hand[2], TABLE + 0.005)
+        self.cmd = float(np.clip(self.cmd + 0.5 * np.sign(a[3]), -1, 1))
+        near = np.linalg.norm(self.hand - self.obj) < 0.015
+        if self.grasp >= 2 and self.cmd <= 0:
+            ok = np.linalg.norm(self.obj[:2] - self.goal0[:2]) < 0.015 and self.obj[2] > self.goal0[2] - 0.01
+            self.obj = np.r_[self.obj[:2], self.goal0[2] if ok else TABLE + 0.021]
+            self.done, self.grasp = ok, 0
+        self.grasp = self.grasp + 1 if (near and self.cmd > 0) else (self.grasp if self.cmd > 0 else 0)
+        if self.grasp >= 2:
+            self.obj = self.hand.copy()
+        self.steps += 1
+
+    def feature_vector(self):
+        w = 0.08 if self.cmd <= -1 else 0.047 if self.grasp else 0.08 - 0.04 * (self.cmd + 1) / 2
+        return np.r_[self.hand, self.obj, w, self.cmd, TABLE, 0, 0, 0, self.goal0]
+
+    def success(self):
+        return bool(self.done)
+
+    def close(self):
+        pass
+
+
+def _samples(env, phases, n_eps=40, seed=0):
+    from robosuite_bridge.tasks import PhaseExplorer
+
+    eps = []
+    for k in range(n_eps):
+        ex = PhaseExplorer(TaskSamples.concat(eps), phases, 0.95, 0.2)
+        rng = np.random.default_rng([seed, k])
+        ep, *_ = run_task_episode(env, phases, lambda i, c, x=ex, r=rng: x.act(i, c, r), [seed, k], episode=k)
+        eps.append(ep)
+    return TaskSamples.concat(eps)
+
+
+@pytest.fixture(scope="module")
+def stack_data():
+    return _samples(FakeStack(), phases_for("stack"))
+
+
+def test_samples_have_task_features_and_phase_switches(stack_data):
+    d = stack_data
+    assert d.F.shape[1] == N_TASK_FEAT and len(d) > 100
+    assert set(np.unique(d.phase)) >= {0, 1}
+    g, s = switch_cells(d, 0, phases_for("stack"))
+    assert len(g) > 0 and set(g.tolist()) == {phases_for("stack")[0].d.goal_cell}
+    # switches are where one phase's last F2 is the next phase's first F
+    idx = np.flatnonzero((d.phase[:-1] == 0) & (d.phase[1:] == 1) & (d.episode[:-1] == d.episode[1:]))
+    np.testing.assert_array_equal(d.F2[idx], d.F[idx + 1])
+
+
+def test_stack_models_check_compose_and_satisfy_theorem3_report(stack_data):
+    phases = phases_for("stack")
+    m = build_task_models(stack_data, phases)
+    m.check()
+    assert len(m.mdps) == 3 and len(m.interfaces) == 2
+    for (inc, out), ph in zip(m.interfaces, phases):
+        assert inc.source.n_actions == 0 and inc.source.n_states == len(ph.terminal_cells())
+        assert out.target is m.mdps[phases.index(ph) + 1]
+    assert all(M.is_exact for M in m.mdps)
+    pol = solve_task(m, 0.95, report=True)
+    assert pol.forward_moving is True and pol.report is not None and "Theorem 3" in str(pol.report)
+    st = solve_task(m, 0.95, mode="stitched")
+    for t, M in zip(pol.tables + st.tables, m.mdps + m.mdps):
+        assert t.shape == (M.n_states,)
+
+
+def test_reuse_sources_replace_and_recycle_adds(stack_data):
+    phases = phases_for("stack")
+    half = stack_data.select(stack_data.episode < 20)
+    rest = stack_data.select(stack_data.episode >= 20)
+    reused = build_task_models(rest, phases, {0: half, 1: half})
+    ref = build_task_models(half, phases)
+    for i in (0, 1):
+        np.testing.assert_array_equal(reused.ests[i].pairs, ref.ests[i].pairs)
+        assert (reused.ests[i].counts != ref.ests[i].counts).nnz == 0
+    own = build_task_models(rest, phases)
+    np.testing.assert_array_equal(reused.ests[2].n, own.ests[2].n)  # later phases: only the new samples
+    rec = build_task_models(rest, phases, {1: ("add", half)})
+    assert rec.ests[1].n.sum() == ref.ests[1].n.sum() + own.ests[1].n.sum()
+    rec.check()
+
+
+def test_can_chain_has_transport_and_four_components():
+    phases = phases_for("can")
+    assert [p.name for p in phases] == ["reach", "lift", "transport", "place"]
+    data = _samples(FakeStack(goal=(0.05, 0.3, TABLE + 0.2), can=True), phases, n_eps=30)
+    m = build_task_models(data, phases)
+    m.check()
+    assert len(m.interfaces) == 3
+    pol = solve_task(m, 0.95)
+    assert len(pol.tables) == 4
+
+
+def test_monolithic_baseline_is_one_product_mdp(stack_data):
+    phases = phases_for("stack")
+    mono = Monolithic(phases)
+    assert mono.n_actions == sum(p.n_actions for p in phases)
+    # re-express the phase actions in the union action set
+    d = stack_data
+    a = d.action.astype(np.int64) + mono.offsets[d.phase.astype(np.int64)]
+    data = TaskSamples(d.F, d.F2, np.zeros(len(d), np.int8), a.astype(np.int16), d.success, d.episode)
+    est = mono.estimate(data)
+    M = est.to_mdp()
+    assert M.n_states == len(mono.index) and M.is_exact
+    keys = mono.keys(d.F)
+    assert keys.shape == (len(d), 3)
+    # the product has at least as many distinct states as any single phase's cells
+    assert len(mono.index) >= max(len(np.unique(k)) for k in keys.T)
+    assert mono.split(mono.offsets[2] + 3) == (2, 3)
+    st = mono.stage(d.F)
+    assert set(np.unique(st)) <= {0, 1, 2}
+
+
+def test_study_run_on_fake_env_writes_curves(tmp_path):
+    from robosuite_bridge import study
+
+    rows = study.run("stack", "compositional", 0, 400, tmp_path, 200, 2, env=FakeStack(), log=lambda *_: None)
+    assert len(rows) == 2 and all(int(r["train_steps"]) >= 200 for r in rows)
+    rows_b = study.run("stack", "baseline", 0, 200, tmp_path, 200, 2, env=FakeStack(), log=lambda *_: None)
+    assert len(rows_b) == 1 and 0.0 <= rows_b[0]["success_rate"] <= 1.0
+    lift = TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz")
+    rows_r = study.run("stack", "reuse", 0, 200, tmp_path, 200, 2, lift=lift, env=FakeStack(), log=lambda *_: None)
+    assert rows_r[0]["sampled_steps"] <= rows_r[0]["train_steps"]
+    got = study.collect(tmp_path)
+    assert {r["method"] for r in got} == {"compositional", "baseline", "reuse"}
+    with pytest.raises(ValueError):
+        study.sources_for("recycle", "stack", lift)
+
+
+def test_can_bins_and_nominal_priors():
+    from robosuite_bridge.tasks import WIDE_XY, raise_edges
+
+    assert raise_edges(0.2) == (0.012, 0.026, 0.032, 0.04, 0.06, 0.08, 0.1, 0.12, 0.14, 0.16, 0.18, 0.2)
+    assert raise_edges(0.08)[-2:] == (0.06, 0.08)
+    can = phases_for("can")
+    assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
+    for ph in (can[2], can[3]):
+        kind, c2, rew = ph.nominal_prior()
+        assert kind == "nominal" and c2.shape == rew.shape == (ph.n_cells, ph.n_actions)
+        assert c2.min() >= 0 and c2.max() < ph.n_cells
+    P = can[3]
+    _, c2, rew = P.nominal_prior()
+    at_goal = int(P.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, 1.0, goal=(0.0, 0.0, 1.0)))[0])
+    assert rew[at_goal, 12] == 10.0 and c2[at_goal, 12] == at_goal  # open at the goal
+    assert rew[0, 12] == -0.5
