@@ -13,6 +13,7 @@ nav:
   - Exact mode: exact.md
   - Performance: performance.md
   - robosuite: robosuite.md
+  - robosuite study: robosuite_study.md
   - API reference: api.md
 plugins:
   - search
