@@ -24,6 +24,7 @@ import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
 from fractions import Fraction
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
@@ -380,20 +381,25 @@ def write_prism(M: MDP, prefix, init: int | Sequence[int] = 0, labels: Mapping |
             if os.path.exists(prefix + "." + ext):
                 os.remove(prefix + "." + ext)
     for key, lines in files.items():
-        _atomic_write_text(paths[key], "\n".join(lines) + "\n")
+        atomic_write_bytes(paths[key], ("\n".join(lines) + "\n").encode())
     return paths
 
 
-def _atomic_write_text(path: str, text: str) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.basename(path))
+def atomic_write_bytes(path, data: bytes) -> None:
+    """Write a file atomically: a temporary file in the same folder, fsync, os.replace.
+    A crash leaves either the old file or the new one, never a partial one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
-            os.remove(tmp)
+            os.unlink(tmp)
         raise
 
 
@@ -784,18 +790,9 @@ def save(obj, path) -> Path:
     arrays.update(format=np.array(FORMAT_NAME), version=np.asarray(FORMAT_VERSION, dtype=np.int64),
                   kind=np.array(kind))
     path = Path(path)
-    d = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    buf = BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 

@@ -14,14 +14,14 @@ rational with denominator <= ``max_denominator`` (``Fraction(mean).limit_denomin
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
+
+from catmdp.io import atomic_write_bytes
 
 __all__ = ["Estimate", "EpisodeSamples", "SampleStore", "atomic_write_bytes", "estimate"]
 
@@ -65,22 +65,6 @@ def _pad(F: np.ndarray) -> np.ndarray:
     if F.shape[1] < N_FEAT:
         F = np.hstack([F, np.full((len(F), N_FEAT - F.shape[1]), np.nan)])
     return F
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 class SampleStore:
