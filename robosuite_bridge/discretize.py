@@ -95,8 +95,8 @@ class Grid:
         edge moved outward by the neighbouring bin width (used by nominal priors)."""
         b = self.unravel(cells)
         out = np.empty(b.shape, dtype=np.float64)
-        for i, e in enumerate(self.edges):
-            e = np.asarray(e, dtype=np.float64)
+        for i, edges in enumerate(self.edges):
+            e = np.asarray(edges, dtype=np.float64)
             w_lo = e[1] - e[0] if len(e) > 1 else 0.01
             w_hi = e[-1] - e[-2] if len(e) > 1 else 0.01
             ext = np.concatenate([[e[0] - w_lo], e, [e[-1] + w_hi]])

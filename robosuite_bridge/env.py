@@ -47,8 +47,8 @@ def silence_robosuite_macros(level: str = "ERROR") -> None:
         if os.path.exists(os.path.join(loc, "macros_private.py")):
             return  # the user's own macro file wins
     mod = types.ModuleType(name)
-    mod.CONSOLE_LOGGING_LEVEL = level
-    mod.FILE_LOGGING_LEVEL = None
+    setattr(mod, "CONSOLE_LOGGING_LEVEL", level)  # noqa: B010 - a module built at run time
+    setattr(mod, "FILE_LOGGING_LEVEL", None)  # noqa: B010
     sys.modules[name] = mod
 
 
@@ -116,14 +116,14 @@ class LiftEnv:
         self.table_z = float(self.env.model.mujoco_arena.table_offset[2])
         self.steps = 0
         self.resets = 0
-        self.obs = None
+        self.obs: dict | None = None
 
     # ------------------------------------------------------------------ basics
     @property
     def action_dim(self) -> int:
         return int(self.env.action_dim)
 
-    def reset(self, episode_seed=None) -> dict:
+    def reset(self, episode_seed=None) -> dict | None:
         """Reset with robosuite's random cube placement; ``episode_seed`` (int or
         sequence of ints) re-seeds the environment's rng first (reproducible)."""
         if episode_seed is not None:
@@ -135,7 +135,7 @@ class LiftEnv:
         self.resets += 1
         return self.obs
 
-    def step(self, action) -> dict:
+    def step(self, action) -> dict | None:
         self.obs, _, _, _ = self.env.step(np.asarray(action, dtype=np.float64))
         self.steps += 1
         return self.obs
@@ -195,7 +195,7 @@ class LiftEnv:
             snap.initial_joint[k] = None if ij is None else np.array(ij, dtype=np.float64)
         return snap
 
-    def restore(self, snap: SimSnapshot) -> dict:
+    def restore(self, snap: SimSnapshot) -> dict | None:
         """Restore a snapshot exactly (next states were measured bit-identical)."""
         self.env.sim.set_state_from_flattened(snap.qstate)
         self.env.sim.forward()

@@ -140,7 +140,7 @@ def run_episode(env, cfg: StudyConfig, choose, episode_seed, record: bool = True
     env.reset(episode_seed)
     F = env.feature_vector()
     phase, t_phase = 0, 0
-    rows = {k: [] for k in ("F", "F2", "phase", "action", "success")}
+    rows: dict[str, list] = {k: [] for k in ("F", "F2", "phase", "action", "success")}
     success = False
     steps = 0
     reason = "success"
@@ -234,7 +234,7 @@ def run_seed(seed: int, steps: int, out_dir, cfg: StudyConfig = StudyConfig(), p
     root = Path(out_dir) / f"seed_{seed}"
     store = SampleStore(root / "samples")
     cfg_d = json.loads(json.dumps(asdict(cfg), default=list))
-    meta = {"seed": seed, "config": {k: v for k, v in cfg_d.items() if k not in EVAL_ONLY}}
+    meta: dict = {"seed": seed, "config": {k: v for k, v in cfg_d.items() if k not in EVAL_ONLY}}
     old = store.read_meta()
     if old is not None:
         oc = old.get("config", {})

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from catmdp import MDP, Morphism
+
 from .discretize import LiftDiscretizer, ReachDiscretizer
 from .samples import EpisodeSamples, Estimate, estimate
 
@@ -98,11 +100,11 @@ def _success_cells(lift: LiftDiscretizer) -> tuple[int, ...]:
 
 @dataclass
 class Models:
-    reach: object       # catmdp.MDP
-    lift: object        # catmdp.MDP
-    reached: object     # catmdp.MDP N_0
-    to_reach: object    # Morphism N_0 -> M_reach
-    to_lift: object     # Morphism N_0 -> M_lift
+    reach: MDP          # M_reach
+    lift: MDP           # M_lift
+    reached: MDP        # N_0
+    to_reach: Morphism  # N_0 -> M_reach
+    to_lift: Morphism   # N_0 -> M_lift
     est_reach: Estimate
     est_lift: Estimate
 

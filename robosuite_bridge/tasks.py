@@ -753,7 +753,7 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
     env.reset(episode_seed)
     F = env.feature_vector()
     ctx: dict = {}
-    rows = {k: [] for k in ("F", "F2", "action", "success")}
+    rows: dict[str, list] = {k: [] for k in ("F", "F2", "action", "success")}
     success, steps, reason = False, 0, "horizon"
     for _ in range(horizon):
         s = int(mono.states(F[None], grow=True)[0])
