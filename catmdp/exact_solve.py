@@ -892,18 +892,25 @@ def _common_denominator(values: np.ndarray):
     return n, D
 
 
-def _exact_q(M: MDP, values, gamma) -> np.ndarray:
-    """Q(a) = R(a) + gamma sum_s' T(a)(s') v(s') for every action, as reduced Fractions.
-
-    Integer arithmetic on one common denominator (no Fraction arithmetic per term):
-    the same path as the certificate.  ``values``: exact rationals, one per state.
-    """
+def _exact_values(M: MDP, values, gamma):
+    """Checked inputs of the exact Bellman helpers: (gamma, values as objects, integer
+    numerators over their common denominator, that denominator)."""
     _check_exact(M)
     g = _gamma(gamma)
     vals = np.asarray(values, dtype=object)
     if vals.shape != (M.n_states,):
         raise SolverError(f"values must have one entry per state ({M.n_states}), got shape {vals.shape}")
     n_all, D = _common_denominator(vals)
+    return g, vals, n_all, D
+
+
+def _exact_q(M: MDP, values, gamma) -> np.ndarray:
+    """Q(a) = R(a) + gamma sum_s' T(a)(s') v(s') for every action, as reduced Fractions.
+
+    Integer arithmetic on one common denominator (no Fraction arithmetic per term):
+    the same path as the certificate.  ``values``: exact rationals, one per state.
+    """
+    g, vals, n_all, D = _exact_values(M, values, gamma)
     numQ, _, G = _bellman(M, n_all, D, g)
     fr = np.empty(M.n_states, dtype=object)
     fr[:] = [ex.to_fraction(v) for v in vals.tolist()]
@@ -915,10 +922,7 @@ def _exact_q_argmax(M: MDP, values, gamma) -> np.ndarray:
     integers Q(a) = numQ(a) / (mult(a) D) without building reduced Fractions: a float
     prefilter (correctly rounded, so every exact maximizer has the state's largest
     float), then exact cross-multiplied comparisons among the candidates."""
-    _check_exact(M)
-    g = _gamma(gamma)
-    vals = np.asarray(values, dtype=object)
-    n_all, D = _common_denominator(vals)
+    g, vals, n_all, D = _exact_values(M, values, gamma)
     numQ, mult, _ = _bellman(M, n_all, D, g)
     nq, ml = numQ.tolist(), mult.tolist()
     Qf = np.array([n / (c * D) for n, c in zip(nq, ml)], dtype=np.float64)
@@ -977,12 +981,7 @@ def certify_optimal(M: MDP, values, gamma):
 
     Terminal states must have value 0.  Returns (ok, offending states as int64 array).
     """
-    _check_exact(M)
-    g = _gamma(gamma)
-    vals = np.asarray(values, dtype=object)
-    if vals.shape != (M.n_states,):
-        raise SolverError(f"values must have one entry per state ({M.n_states}), got shape {vals.shape}")
-    n_all, D = _common_denominator(vals)
+    g, vals, n_all, D = _exact_values(M, values, gamma)
     _, _, G = _bellman(M, n_all, D, g)
     above, tie = _state_masks(M, G)
     has = M.action_counts > 0
