@@ -10,6 +10,10 @@ Methods (see docs/robosuite_study.md):
   counted on the x-axis (``train_steps``), the new-phase steps separately (``sampled_steps``).
 - ``recycle`` (can): reach reused; the lift model is the block's lift samples plus can samples.
 
+Resumable: every episode is written atomically to ``OUT/<task>/<method>/seed_K/episodes/``
+as it ends, every checkpoint to ``curve.csv``; running the same command again continues
+from there (``resume``), and a larger ``--steps`` extends a finished run.
+
 Rows: ``task, method, seed, train_steps, sampled_steps, episodes, success_rate, eval_episodes,
 eval_steps, fallback_steps, outcomes, wall_s``; one CSV for all, one PNG per task.
 """
@@ -83,10 +87,15 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     own_env = env is None
     env = env or TaskEnv(task, seed)
     root = Path(out) / task / method / f"seed_{seed}"
-    root.mkdir(parents=True, exist_ok=True)
-    eps: list[TaskSamples] = []
-    n, sampled, rows, t0 = 0, 0, [], time.time()
-    targets = list(range(eval_every, steps, eval_every)) + [steps]
+    (root / "episodes").mkdir(parents=True, exist_ok=True)
+    eps, rows = resume(root)
+    n = sum(len(e) for e in eps)
+    sampled = sum(int(np.sum(~np.isin(e.phase, frozen))) if method != "baseline" else len(e) for e in eps)
+    if eps:
+        log(f"[{task}/{method}/seed {seed}] resuming: {len(eps)} episodes, {n} steps, {len(rows)} checkpoints")
+    t0 = time.time() - (float(rows[-1]["wall_s"]) if rows else 0.0)
+    done = int(rows[-1]["train_steps"]) if rows else 0
+    targets = [t for t in list(range(eval_every, steps, eval_every)) + [steps] if t > done]
     mono = Monolithic(phases) if method == "baseline" else None
     horizon = sum(p.horizon for p in phases)
     try:
@@ -123,6 +132,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources)
                 ep, _, st, _ = run_task_episode(env, phases, lambda i, c, x=ex, r=rng: x.act(i, c, r), [seed, k],
                                                 episode=k)
+            ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
             n += st
             sampled += int(np.sum(~np.isin(ep.phase, frozen))) if mono is None else st
@@ -184,6 +194,32 @@ def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
         why[r] = why.get(r, 0) + 1
     return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
             "fallback_steps": nfb[0], "forward_moving": "", "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
+
+
+def resume(root) -> tuple[list[TaskSamples], list[dict]]:
+    """What a killed or finished run left in ``root``: its episodes (the contiguous prefix of
+    ``episodes/ep_XXXXXX.npz``) and its checkpoint rows (``curve.csv``, those at or below the
+    episodes' step count).  Resuming re-runs nothing already sampled or evaluated; a run
+    given more ``steps`` extends the old one."""
+    root = Path(root)
+    eps = []
+    for k, p in enumerate(sorted((root / "episodes").glob("ep_*.npz"))):
+        if p.name != f"ep_{k:06d}.npz":
+            break
+        eps.append(TaskSamples.load(p))
+    n = sum(len(e) for e in eps)
+    rows: list[dict] = []
+    if (root / "curve.csv").exists():
+        with open(root / "curve.csv", newline="") as fh:
+            for line in csv.DictReader(fh):
+                r: dict = dict(line)
+                for key, typ in (("seed", int), ("train_steps", int), ("sampled_steps", int), ("episodes", int),
+                                 ("success_rate", float), ("eval_episodes", int), ("eval_steps", int),
+                                 ("fallback_steps", int), ("wall_s", float)):
+                    r[key] = typ(r[key])
+                if r["train_steps"] <= n:
+                    rows.append(r)
+    return eps, rows
 
 
 def _write(path, rows):

@@ -224,6 +224,34 @@ def test_study_run_on_fake_env_writes_curves(tmp_path):
         study.sources_for("recycle", "stack", lift)
 
 
+def test_study_resumes_a_killed_run_to_the_same_result(tmp_path):
+    """A run killed mid-interval (some episodes on disk, a checkpoint missing) and re-run
+    ends with the samples and curve of an uninterrupted run (the fake env is deterministic)."""
+    from robosuite_bridge import study
+
+    quiet = dict(env=FakeStack(), log=lambda *_: None)
+    ref = study.run("stack", "compositional", 0, 400, tmp_path / "ref", 200, 2, **quiet)
+    cut = tmp_path / "cut"
+    first = study.run("stack", "compositional", 0, 200, cut, 200, 2, **quiet)
+    assert len(first) == 1
+    root = cut / "stack" / "compositional" / "seed_0"
+    eps = sorted((root / "episodes").glob("ep_*.npz"))
+    eps[-1].unlink()  # killed while the last episode was being written: it never landed
+    (root / "ep_gap_is_ignored.npz").write_bytes(b"")
+    logs = []
+    again = study.run("stack", "compositional", 0, 400, cut, 200, 2, env=FakeStack(), log=logs.append)
+    assert any("resuming" in m for m in logs)
+    assert [(r["train_steps"], r["success_rate"]) for r in again] == [(r["train_steps"], r["success_rate"]) for r in ref]
+    a = TaskSamples.load(root / "samples.npz")
+    b = TaskSamples.load(tmp_path / "ref" / "stack" / "compositional" / "seed_0" / "samples.npz")
+    for k in TaskSamples.KEYS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    # a finished run re-run with the same budget samples nothing more
+    n_files = len(list((root / "episodes").glob("ep_*.npz")))
+    study.run("stack", "compositional", 0, 400, cut, 200, 2, **quiet)
+    assert len(list((root / "episodes").glob("ep_*.npz"))) == n_files
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
