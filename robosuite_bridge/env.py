@@ -29,6 +29,17 @@ import numpy as np
 __all__ = ["EnvConfig", "LiftEnv", "SimSnapshot", "robosuite_available", "silence_robosuite_macros"]
 
 
+def seed_samplers(sampler, rng) -> None:
+    """Give a placement sampler and, for robosuite's ``SequentialCompositeSampler``
+    (PickPlace, NutAssembly), every sampler inside it the rng: the composite's own ``rng``
+    is never read, so seeding only it leaves those tasks' placements unseeded."""
+    if sampler is None:
+        return
+    sampler.rng = rng
+    for sub in getattr(sampler, "samplers", {}).values():
+        seed_samplers(sub, rng)
+
+
 def robosuite_available() -> bool:
     return importlib.util.find_spec("robosuite") is not None
 
@@ -129,8 +140,7 @@ class LiftEnv:
         if episode_seed is not None:
             rng = np.random.default_rng(episode_seed)
             self.env.rng = rng
-            if self.env.placement_initializer is not None:
-                self.env.placement_initializer.rng = rng
+            seed_samplers(self.env.placement_initializer, rng)
         self.obs = self.env.reset()
         self.resets += 1
         return self.obs

@@ -28,7 +28,7 @@ No simulator is needed here; ``TaskEnv`` (robosuite, lazily) lives in this modul
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -38,7 +38,7 @@ from .samples import Estimate, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer"]
+           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_servo"]
 
 N_TASK_FEAT = 15
 OBJ = slice(3, 6)
@@ -56,14 +56,27 @@ class TaskSpec:
     column (Stack 0.84 m abs, table 0.80; Nut 0.90 m, table 0.82; Can 1.00 m, bin floor 0.80)."""
     goal_dz: float = 0.0
     """Height of the place goal of the grasp point above its target reference (see TaskEnv)."""
+    servo_yaw: bool = False
+    """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
+    yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
+    with a fixed orientation a scripted grasp of the handle lifted the nut in 5 of 8
+    placements (diagonal handles slip), aligned in 8 of 8 (measured, see docs)."""
 
 
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045),
-    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15),
+    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, servo_yaw=True),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
 }
+
+
+def yaw_servo(hand_yaw, target_yaw, gain: float = 0.5) -> float:
+    """Normalized z-rotation command turning the hand's yaw onto ``target_yaw`` modulo pi
+    (the parallel gripper is symmetric): the wrapped error over ``gain`` (OSC_POSE's 0.5 rad
+    per unit command), clipped to [-1, 1]."""
+    err = (target_yaw - hand_yaw + np.pi / 2) % np.pi - np.pi / 2
+    return float(np.clip(err / gain, -1.0, 1.0))
 
 
 # ------------------------------------------------------------- phases
@@ -795,7 +808,7 @@ class TaskEnv:
         )
 
         self.spec = TASKS[task]
-        part = load_part_controller_config(default_controller="OSC_POSITION")
+        part = load_part_controller_config(default_controller="OSC_POSE" if self.spec.servo_yaw else "OSC_POSITION")
         ctrl = refactor_composite_controller_config(part, "Panda", ["right"])
         env = robosuite.make(self.spec.env_name, robots="Panda", controller_configs=ctrl, has_renderer=False,
                              has_offscreen_renderer=False, use_camera_obs=False, control_freq=10, horizon=1000,
@@ -833,7 +846,21 @@ class TaskEnv:
         return self.inner.reset(episode_seed)
 
     def step(self, a):
-        return self.inner.step(a)
+        """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
+        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening."""
+        if not self.spec.servo_yaw:
+            return self.inner.step(a)
+        a = np.asarray(a, dtype=np.float64)
+        rz = yaw_servo(*self._yaws()) if a[3] < 0 else 0.0
+        return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
+
+    def _yaws(self):
+        """(hand yaw, handle axis yaw): the grip site's x axis and the nut centre -> handle."""
+        e, d = self.env, self.env.sim.data
+        m = d.site_xmat[self.env.robots[0].eef_site_id["right"]].reshape(3, 3)
+        nut = e.nuts[e.nut_id]
+        u = d.site_xpos[e.sim.model.site_name2id(nut.important_sites["handle"])] - d.body_xpos[e.obj_body_id[nut.name]]
+        return float(np.arctan2(m[1, 0], m[0, 0])), float(np.arctan2(u[1], u[0]))
 
     def success(self):
         return bool(self.env._check_success())
@@ -867,5 +894,3 @@ def timed(fn, *a, **k):
     out = fn(*a, **k)
     return out, time.time() - t
 
-
-_ = replace  # re-exported helper for configs

@@ -92,3 +92,21 @@ def test_task_env_features_and_short_study(task, tmp_path):
             assert len(rb) == 1
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("task", ["can", "nut"])
+def test_episode_seed_fixes_composite_sampler_placements(task):
+    """PickPlace and NutAssembly place objects with a SequentialCompositeSampler, whose own
+    rng is never read: the episode seed must reach every sampler inside it."""
+    from robosuite_bridge.tasks import TaskEnv
+
+    env = TaskEnv(task, 0)
+    try:
+        got = []
+        for seed in ([7, 1], [7, 2], [7, 1]):
+            env.reset(seed)
+            got.append(env.feature_vector()[3:6].copy())
+        np.testing.assert_array_equal(got[0], got[2])
+        assert np.abs(got[0] - got[1]).max() > 1e-4
+    finally:
+        env.close()

@@ -252,6 +252,16 @@ def test_study_resumes_a_killed_run_to_the_same_result(tmp_path):
     assert len(list((root / "episodes").glob("ep_*.npz"))) == n_files
 
 
+def test_yaw_servo_turns_the_short_way_modulo_pi():
+    from robosuite_bridge.tasks import TASKS, yaw_servo
+
+    assert yaw_servo(0.0, 0.1) == pytest.approx(0.2)
+    assert yaw_servo(0.0, np.pi - 0.1) == pytest.approx(-0.2)  # the gripper is symmetric: -0.1, not +3.04
+    assert yaw_servo(3.0, -3.0) == pytest.approx((2 * np.pi - 6.0) / 0.5)  # across the +-pi seam
+    assert yaw_servo(0.0, 1.2) == 1.0 and yaw_servo(0.0, -1.2) == -1.0
+    assert [t for t, spec in TASKS.items() if spec.servo_yaw] == ["nut"]
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
