@@ -239,6 +239,66 @@ def collect(out) -> list[dict]:
     return rows
 
 
+def summary(rows, anchors: dict | None = None) -> list[dict]:
+    """Per (task, method): the mean over seeds at each checkpoint ordinal (checkpoint k of
+    every seed; steps = the largest of the seeds' step counts there, so "first >= 0.9" is
+    never flattered), the first such checkpoint with mean >= 0.9, the last common one's
+    mean and std, next to the authors' run (first 5-seed mean >= 0.9, last-step mean) and
+    the issue's target (one tenth of their steps, final at least theirs)."""
+    if anchors is None:
+        from catmdp.plot import load_anchor_curves
+
+        try:
+            anchors = load_anchor_curves()
+        except FileNotFoundError:
+            anchors = {}
+    out = []
+    for task, method in sorted({(r["task"], r["method"]) for r in rows}):
+        per: dict[int, list[tuple[int, float]]] = {}
+        for r in rows:
+            if r["task"] == task and r["method"] == method:
+                per.setdefault(int(r["seed"]), []).append((int(r["train_steps"]), float(r["success_rate"])))
+        k = min(len(v) for v in per.values())
+        steps = np.array([max(sorted(v)[i][0] for v in per.values()) for i in range(k)])
+        succ = np.array([[sorted(v)[i][1] for i in range(k)] for v in per.values()])
+        mean = succ.mean(axis=0)
+        hit = np.flatnonzero(mean >= 0.9 - 1e-9)
+        row = {"task": task, "method": method, "seeds": len(per), "steps": int(steps[-1]),
+               "curve": " ".join(f"{s}:{m:.2f}" for s, m in zip(steps, mean)),
+               "first_0.9": int(steps[hit[0]]) if len(hit) else None,
+               "final_mean": float(mean[-1]), "final_std": float(succ[:, -1].std())}
+        run = ANCHOR_RUNS.get(task, {}).get(method)
+        if run in anchors:
+            x, y, _ = anchors[run]
+            a_hit = np.flatnonzero(y >= 0.9 - 1e-9)
+            row.update(authors_run=run, authors_first_0_9=int(x[a_hit[0]]) if len(a_hit) else None,
+                       authors_final=float(y[-1]))
+            if method != "baseline" and row["authors_first_0_9"] is not None:
+                target = row["authors_first_0_9"] / 10
+                row["target_steps"] = target
+                row["met"] = bool(row["first_0.9"] is not None and row["first_0.9"] <= target
+                                  and row["final_mean"] >= row["authors_final"] - 1e-9)
+        out.append(row)
+    return out
+
+
+def summary_markdown(table: list[dict]) -> str:
+    """``summary`` as a markdown table (the one in docs/robosuite_study.md)."""
+    def n(v):
+        return "never" if v is None else f"{int(v):,}"
+    lines = ["| task | method | seeds | ours: first mean >= 0.9 | authors: first >= 0.9 | target | "
+             "ours: final mean +- std (steps) | authors: final | met? |", "|" + " --- |" * 9]
+    for r in table:
+        a = "authors_run" in r
+        cells = [r["task"], r["method"], str(r["seeds"]), n(r["first_0.9"]),
+                 n(r["authors_first_0_9"]) if a else "-", n(r["target_steps"]) if "target_steps" in r else "-",
+                 f"{r['final_mean']:.2f} +- {r['final_std']:.2f} ({r['steps']:,})",
+                 f"{r['authors_final']:.2f}" if a else "-",
+                 ("yes" if r["met"] else "no") if "met" in r else "-"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def plot(out, rows, tasks):
     from catmdp.plot import plot_curves
 
@@ -292,6 +352,8 @@ def main(argv=None) -> int:
                     help="Lift samples for reuse/recycle: a TaskSamples .npz or a SampleStore dir "
                          f"(default OUT/lift/compositional/seed_K/samples.npz, else {LEGACY_LIFT})")
     ap.add_argument("--no-report", action="store_true")
+    ap.add_argument("--summary", action="store_true",
+                    help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md)")
     a = ap.parse_args(argv)
     tasks = [t for t in a.tasks.split(",") if t]
     methods = [m for m in a.methods.split(",") if m]
@@ -300,6 +362,11 @@ def main(argv=None) -> int:
             raise SystemExit(f"unknown task {t}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.summary:
+        text = summary_markdown(summary([r for r in collect(out) if r["task"] in tasks and r["method"] in methods]))
+        atomic_write_bytes(out / "summary.md", (text + "\n").encode())
+        print(text)
+        return 0
     for t in tasks:
         for m in methods:
             if m in ("reuse",) and t not in ("stack", "can") or m == "recycle" and t != "can":

@@ -262,6 +262,28 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
     assert [t for t, spec in TASKS.items() if spec.servo_yaw] == ["nut"]
 
 
+def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
+    from robosuite_bridge import study
+
+    def row(seed, steps, succ, method="compositional"):
+        return {"task": "stack", "method": method, "seed": seed, "train_steps": steps, "success_rate": succ}
+    rows = [row(0, 1000, 0.8), row(0, 2010, 1.0), row(0, 3000, 1.0),
+            row(1, 1020, 1.0), row(1, 2000, 0.8), row(1, 3050, 0.9),
+            row(0, 1000, 0.0, "baseline")]
+    anchors = {"CompStack-v1": (np.array([0, 10000, 20000, 30000]), np.array([0.0, 0.5, 0.95, 0.93]), None)}
+    got = {r["method"]: r for r in study.summary(rows, anchors)}
+    comp = got["compositional"]
+    assert comp["seeds"] == 2 and comp["first_0.9"] == 1020 and comp["steps"] == 3050  # the slower seed's steps
+    assert comp["final_mean"] == pytest.approx(0.95) and comp["final_std"] == pytest.approx(0.05)
+    assert comp["authors_first_0_9"] == 20000 and comp["target_steps"] == 2000 and comp["met"] is True
+    assert "met" not in got["baseline"] and got["baseline"]["first_0.9"] is None
+    text = study.summary_markdown(study.summary(rows, anchors))
+    assert "| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 | yes |" in text
+    # a final below the authors' fails the target even when 0.9 came early
+    rows[5]["success_rate"] = 0.7
+    assert study.summary(rows, anchors)[1]["met"] is False
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
