@@ -362,6 +362,10 @@ class PlaceDiscretizer(_Phase):
 
 WIDE_XY = (-0.30, -0.20, -0.10, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.10, 0.20, 0.30)
 """Place xy edges for Can: the can crosses the centre line ~0.37 m short of its bin quadrant."""
+NUT_XY = (-0.40, *WIDE_XY, 0.40)
+"""Place xy edges for Nut: the nut is raised ~0.34 m (x) from the round peg; with the
+default +-0.10 edges every place step ran inside one outer bin and ``open`` was tried
+there (measured: 0 successes in 181 episodes, see docs)."""
 
 
 def phases_for(task: str | TaskSpec, **over) -> tuple:
@@ -384,7 +388,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
             # ~0.37 m short of it: release prior box 6 cm, horizon 40 (measured, see docs)
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=40)
-                       if spec.name == "can" else PlaceDiscretizer())
+                       if spec.name == "can" else PlaceDiscretizer(edges_xy=NUT_XY, horizon=40)
+                       if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ValueError(p)
     return tuple(out)

@@ -291,6 +291,8 @@ def test_can_bins_and_nominal_priors():
     assert raise_edges(0.08)[-2:] == (0.06, 0.08)
     can = phases_for("can")
     assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
+    nut_place = phases_for("nut")[2]
+    assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 40
     for ph in (can[2], can[3]):
         kind, c2, rew = ph.nominal_prior()
         assert kind == "nominal" and c2.shape == rew.shape == (ph.n_cells, ph.n_actions)
