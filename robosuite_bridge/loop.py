@@ -96,7 +96,9 @@ class Explorer:
                        + r.task_reward * (c2 == r.goal_cell))
         return ("nominal", np.stack(cells2, 1), np.stack(rew, 1))
 
-    def _solve(self, est, prior, terminal, iters: int = 300):
+    def _solve(self, est, prior, terminal, iters: int = 300, V0=None):
+        """Q of value iteration on the empirical model with the prior for unsampled pairs,
+        from V0 (a previous episode's values: warm start, same fixed point) or zeros."""
         nC, nA, g = est.n_cells, est.n_actions, self.cfg.gamma
         R = np.zeros((nC, nA))
         if len(est.pairs):
@@ -106,7 +108,7 @@ class Explorer:
         rows = est.pairs[:, 0] * nA + est.pairs[:, 1] if len(est.pairs) else np.zeros(0, np.int64)
         term = np.zeros(nC, dtype=bool)
         term[terminal] = True
-        V = np.zeros(nC)
+        V = np.zeros(nC) if V0 is None else np.where(term, 0.0, V0)
         for _ in range(iters):
             Q = np.empty((nC, nA))
             if prior[0] == "nominal":

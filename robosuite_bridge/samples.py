@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -134,9 +135,14 @@ class Estimate:
     n_actions: int
     pairs: np.ndarray
     counts: sp.csr_array
-    R: list
     R_float: np.ndarray
     n: np.ndarray
+    max_denominator: int = 10**6
+
+    @cached_property
+    def R(self) -> list:
+        """The exact rewards, computed on first use (exploration needs only ``R_float``)."""
+        return [Fraction(float(m)).limit_denominator(self.max_denominator) for m in self.R_float]
 
     def pair_index(self) -> dict:
         return {(int(c), int(a)): i for i, (c, a) in enumerate(self.pairs)}
@@ -175,5 +181,4 @@ def estimate(cells, actions, next_cells, rewards, n_cells: int, n_actions: int,
     mean = sums / np.maximum(n, 1)
     if pessimism:
         mean = mean - pessimism / np.sqrt(np.maximum(n, 1))
-    R = [Fraction(float(m)).limit_denominator(max_denominator) for m in mean]
-    return Estimate(n_cells, n_actions, pairs, counts, R, mean, n)
+    return Estimate(n_cells, n_actions, pairs, counts, mean, n, max_denominator)

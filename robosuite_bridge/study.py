@@ -97,6 +97,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     done = int(rows[-1]["train_steps"]) if rows else 0
     targets = [t for t in list(range(eval_every, steps, eval_every)) + [steps] if t > done]
     mono = Monolithic(phases) if method == "baseline" else None
+    ex = None
     horizon = sum(p.horizon for p in phases)
     try:
         while targets:
@@ -129,7 +130,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                     return int(rng.choice(np.flatnonzero(q >= q.max() - 1e-12)))
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
-                ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources)
+                ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
                 ep, _, st, _ = run_task_episode(env, phases, lambda i, c, x=ex, r=rng: x.act(i, c, r), [seed, k],
                                                 episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here

@@ -299,7 +299,12 @@ class PlaceDiscretizer(_Phase):
         return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd),
                     ("dx", "dy", "dz", "w", "cmd"))
 
-    n_cells = property(lambda s: s.grid.n_cells)
+    done_cell = property(lambda s: s.grid.n_cells)
+    """The absorbing cell every successful transition enters (terminal): without it the
+    success reward could be collected again from the cell the object lands in, and the
+    solved policy cycled through rarely sampled pairs valued far above the task reward
+    (measured on Can: values ~47 for a reward of 10; see docs)."""
+    n_cells = property(lambda s: s.grid.n_cells + 1)
 
     @property
     def moves(self):
@@ -330,7 +335,7 @@ class PlaceDiscretizer(_Phase):
         return np.asarray(succ, dtype=bool).reshape(-1)
 
     def terminal_cells(self):
-        return ()
+        return (self.done_cell,)
 
     def abort(self, F, ctx):
         F = np.asarray(F)
@@ -345,18 +350,19 @@ class PlaceDiscretizer(_Phase):
         """Exploration prior for unsampled pairs (the object moves with the hand: the offset
         moves by ``nominal_gain`` x command from the cell centre, distance reward; ``open``
         see ``release_box``), as ``loop.Explorer``'s reach prior."""
-        n = self.n_cells
+        n = self.grid.n_cells
         c = self.grid.center(np.arange(n))
-        c2, rew = np.empty((n, self.n_actions), np.int64), np.empty((n, self.n_actions))
+        c2 = np.full((n + 1, self.n_actions), self.done_cell, np.int64)
+        rew = np.zeros((n + 1, self.n_actions))
         for a, m in enumerate(self.moves):
             x = c.copy()
             x[:, :3] += self.nominal_gain * m[:3]
-            c2[:, a] = self.grid.cells(x)
-            rew[:, a] = np.linalg.norm(c[:, :3], axis=1) - np.linalg.norm(x[:, :3], axis=1)
+            c2[:n, a] = self.grid.cells(x)
+            rew[:n, a] = np.linalg.norm(c[:, :3], axis=1) - np.linalg.norm(x[:, :3], axis=1)
             if not np.any(m[:3]):
                 near = (np.abs(c[:, :2]).max(axis=1) < self.release_box[0]) & (np.abs(c[:, 2]) < self.release_box[1])
-                c2[:, a] = np.arange(n)
-                rew[:, a] = np.where(near, self.task_reward, -0.5)
+                c2[:n, a] = np.where(near, self.done_cell, np.arange(n))
+                rew[:n, a] = np.where(near, self.task_reward, -0.5)
         return ("nominal", c2, rew)
 
 
@@ -467,6 +473,8 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6) -> Esti
     m = data.phase == i
     F, F2 = data.F[m], data.F2[m]
     c, c2 = ph.cells(F), ph.cells(F2)
+    if hasattr(ph, "done_cell"):  # success is absorbing (the last phase)
+        c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
                     exclude_cells=ph.terminal_cells())
@@ -604,13 +612,15 @@ class PhaseExplorer:
     (``v_max``), except reach (the nominal displacement prior of ``loop.Explorer``) and,
     with ``nominal=True`` (default), transport and place (their ``nominal_prior``).  Also the evaluation fallback where a model has no action."""
 
-    def __init__(self, data: TaskSamples, phases, gamma=0.95, epsilon=0.1, sources=None, frozen=(),
-                 nominal=True):
+    def __init__(self, data: TaskSamples, phases, gamma=0.95, epsilon=0.1, sources=None, nominal=True,
+                 warm: PhaseExplorer | None = None):
+        """``warm``: the previous episode's explorer; its values start value iteration
+        (recycling, as ``catmdp.recycle``: the fixed point is the same, ~4x fewer sweeps)."""
         from .loop import Explorer, StudyConfig
 
         self.phases, self.epsilon = phases, epsilon
         sources = sources or {}
-        self.q = []
+        self.q: list[np.ndarray] = []
         for i, ph in enumerate(phases):
             src = sources.get(i)
             d = data if src is None else (TaskSamples.concat([src[1], data]) if isinstance(src, tuple) else src)
@@ -623,7 +633,8 @@ class PhaseExplorer:
                 prior = ph.nominal_prior()
             else:
                 prior = ("optimistic", getattr(ph, "task_reward", 10.0) + 0.1)
-            self.q.append(shim._solve(est, prior, terminal=list(ph.terminal_cells())))
+            V0 = None if warm is None else warm.q[i].max(axis=1)
+            self.q.append(shim._solve(est, prior, terminal=list(ph.terminal_cells()), V0=V0))
 
     def act(self, i, cell, rng, epsilon=None):
         q = self.q[i][cell]
@@ -675,6 +686,11 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
     return s, success, steps, reason
 
 
+def _task_reward(p) -> float:
+    """A phase's task bonus (its own field, or its discretizer's)."""
+    return float(p.task_reward if hasattr(p, "task_reward") else p.d.task_reward)
+
+
 # ------------------------------------------------------------ baseline
 class Monolithic:
     """The paper's baseline: one discretized MDP of the whole task.  State = the product of
@@ -685,11 +701,14 @@ class Monolithic:
     rewards; terminal = robosuite's success.  Exploration: greedy in the empirical model,
     unsampled (state, action) optimistic (R-max)."""
 
+    DONE = ("done",)
+    """Key of the absorbing state every successful transition enters (index 0, terminal)."""
+
     def __init__(self, phases):
         self.phases = phases
         self.offsets = np.cumsum([0] + [p.n_actions for p in phases])
         self.n_actions = int(self.offsets[-1])
-        self.index: dict = {}
+        self.index: dict = {self.DONE: 0}
 
     def keys(self, F):
         F = np.atleast_2d(F)
@@ -707,12 +726,12 @@ class Monolithic:
         return np.asarray(out, dtype=np.int64)
 
     def stage(self, F):
+        """The furthest interface that holds: stage i + 1 where phase i's goal does (reach's
+        goal stops holding once a grasped object slips in the hand; raised still counts)."""
         F = np.atleast_2d(F)
         st = np.zeros(len(F), dtype=np.int64)
-        done = np.ones(len(F), dtype=bool)
         for i, p in enumerate(self.phases[:-1]):
-            done &= p.goal(F, np.zeros(len(F), bool))
-            st[done] = i + 1
+            st[p.goal(F, np.zeros(len(F), bool))] = i + 1
         return st
 
     def split(self, a):
@@ -727,26 +746,30 @@ class Monolithic:
         return self.phases[i].command(b, F, ctx)
 
     def reward(self, F, F2, succ2):
-        st = self.stage(F)
-        r = np.zeros(len(st))
+        """The summed reward: the shaping of the stage the state is in, the stages' task
+        rewards as a potential 10 x stage (potential-based, Ng et al. 1999: +10 on entering
+        a stage, -10 on falling back, so the bonus cannot be farmed by leaving and re-entering
+        the reach box, which a per-entry bonus allowed: values ~100 for three bonuses of 10),
+        and the final task reward on success."""
+        F, F2, succ2 = np.atleast_2d(F), np.atleast_2d(F2), np.asarray(succ2, dtype=bool)
+        st, st2 = self.stage(F), self.stage(F2)
+        bonus = np.array([_task_reward(p) for p in self.phases])
+        potential = np.concatenate([[0.0], np.cumsum(bonus[:-1])])  # Phi(stage)
+        r = potential[st2] - potential[st] + bonus[-1] * succ2
         for i, p in enumerate(self.phases):
             m = st == i
-            if m.any():
-                r[m] = p.reward(np.atleast_2d(F)[m], np.atleast_2d(F2)[m], np.asarray(succ2)[m])
-        last = self.phases[-1]
-        if len(self.phases) > 1:  # the last phase's own reward includes success; others do not
-            m = st != len(self.phases) - 1
-            r[m] += getattr(last, "task_reward", 10.0) * np.asarray(succ2, float)[m]
+            if m.any():  # the stage's shaping: its reward without its own task bonus
+                own = succ2[m] if i == len(self.phases) - 1 else p.goal(F2[m], succ2[m])
+                r[m] += p.reward(F[m], F2[m], succ2[m]) - bonus[i] * own
         return r
 
     def estimate(self, data: TaskSamples):
         s, s2 = self.states(data.F), self.states(data.F2)
-        n = len(self.index)
-        ok = ~np.asarray(data.success_before, bool) if hasattr(data, "success_before") else np.ones(len(s), bool)
-        return estimate(s[ok], data.action[ok].astype(np.int64), s2[ok],
-                        self.reward(data.F, data.F2, data.success)[ok], n, self.n_actions)
+        s2 = np.where(np.asarray(data.success, bool), self.index[self.DONE], s2)
+        return estimate(s, data.action.astype(np.int64), s2, self.reward(data.F, data.F2, data.success),
+                        len(self.index), self.n_actions)
 
-    def q_explore(self, est, gamma=0.95, v_max=10.1, terminal=(), iters=300):
+    def q_explore(self, est, gamma=0.95, v_max=10.1, terminal=(0,), iters=300):
         nC, nA = est.n_cells, est.n_actions
         Q = np.full((nC, nA), v_max)
         if not len(est.pairs):

@@ -284,6 +284,34 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     assert study.summary(rows, anchors)[1]["met"] is False
 
 
+def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
+    """Every successful place transition enters the done cell (terminal, no actions), in the
+    composed models and in the baseline: no policy can collect the task reward twice, so
+    no value exceeds task reward + the largest shaping sum (the bug this replaced let the
+    composite optimum cycle for ~5x the task reward)."""
+    phases = phases_for("stack")
+    assert stack_data.success.any()
+    m = build_task_models(stack_data, phases)
+    P, M = phases[2], m.mdps[2]
+    assert M.n_states == P.n_cells
+    est = m.ests[2]
+    into_done = est.counts[:, [P.done_cell]].toarray().ravel()
+    assert into_done.sum() == int(stack_data.success[stack_data.phase == 2].sum()) > 0
+    assert not np.any(est.pairs[:, 0] == P.done_cell)  # no action leaves done
+    pol = solve_task(m, 0.95)
+    assert max(float(np.max(v)) for v in pol.values) < 10.0 + 10.0 + 10.0 + 1.0  # three task rewards at most
+    mono = Monolithic(phases)
+    d = stack_data
+    a = d.action.astype(np.int64) + mono.offsets[d.phase.astype(np.int64)]
+    e = mono.estimate(TaskSamples(d.F, d.F2, np.zeros(len(d), np.int8), a.astype(np.int16), d.success, d.episode))
+    assert e.counts[:, [0]].sum() == int(d.success.sum()) and not np.any(e.pairs[:, 0] == 0)
+    import catmdp
+
+    V = np.asarray(catmdp.value_iteration(e.to_mdp().to_float(), 0.95, tol=1e-8).values)
+    assert V[0] == 0.0 and V.max() < 31.0
+    assert np.all(mono.q_explore(e, 0.95)[0] == 10.1)  # done: never acted in, terminal
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
@@ -300,5 +328,6 @@ def test_can_bins_and_nominal_priors():
     P = can[3]
     _, c2, rew = P.nominal_prior()
     at_goal = int(P.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, 1.0, goal=(0.0, 0.0, 1.0)))[0])
-    assert rew[at_goal, 12] == 10.0 and c2[at_goal, 12] == at_goal  # open at the goal
+    assert rew[at_goal, 12] == 10.0 and c2[at_goal, 12] == P.done_cell  # open at the goal: done (absorbing)
+    assert P.terminal_cells() == (P.done_cell,) and P.done_cell == P.n_cells - 1
     assert rew[0, 12] == -0.5
