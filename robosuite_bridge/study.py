@@ -108,7 +108,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 final = not targets
                 r = (evaluate_mono(env, mono, data, seed, eval_episodes, horizon, gamma) if mono is not None else
                      evaluate(env, phases, data, sources, seed, eval_episodes, gamma, report=report and final,
-                              log=log))
+                              log=log, pessimism=TASKS[task].eval_pessimism))
                 r.update(task=task, method=method, seed=seed, train_steps=n, sampled_steps=sampled,
                          episodes=len(eps), wall_s=round(time.time() - t0, 1))
                 rows.append(r)
@@ -144,8 +144,8 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     return rows
 
 
-def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print):
-    models = build_task_models(data, phases, sources)
+def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism=0.0):
+    models = build_task_models(data, phases, sources, pessimism=pessimism)
     models.check()
     pol = solve_task(models, gamma, report=report)
     if report:

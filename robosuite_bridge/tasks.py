@@ -56,6 +56,13 @@ class TaskSpec:
     column (Stack 0.84 m abs, table 0.80; Nut 0.90 m, table 0.82; Can 1.00 m, bin floor 0.80)."""
     goal_dz: float = 0.0
     """Height of the place goal of the grasp point above its target reference (see TaskEnv)."""
+    eval_pessimism: float = 0.0
+    """The models solved for evaluation lower each mean reward by c / sqrt(n)
+    (``samples.estimate``'s lower confidence bound).  Can: 1.0 -- its composite optimum
+    otherwise cycled through place pairs sampled once or twice whose noisy shaping rewards
+    summed positive (20 tuning episodes on placements [7, 2e6 + j], disjoint from the
+    evaluation placements, on the 20k-step samples of seed 0: success 0.00 -> 0.70); the
+    same c lowered Stack (0.80 -> 0.70) and Nut (0.30 -> 0.00), which keep 0."""
     servo_yaw: bool = False
     """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
@@ -67,7 +74,7 @@ TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045),
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, servo_yaw=True),
-    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
+    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20, eval_pessimism=1.0),
 }
 
 
@@ -469,7 +476,7 @@ class TaskSamples:
         return cls.concat(parts)
 
 
-def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6) -> Estimate:
+def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6, pessimism: float = 0.0) -> Estimate:
     m = data.phase == i
     F, F2 = data.F[m], data.F2[m]
     c, c2 = ph.cells(F), ph.cells(F2)
@@ -477,7 +484,7 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6) -> Esti
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
-                    exclude_cells=ph.terminal_cells())
+                    exclude_cells=ph.terminal_cells(), pessimism=pessimism)
 
 
 def switch_cells(data: TaskSamples, i: int, phases) -> tuple[np.ndarray, np.ndarray]:
@@ -510,7 +517,7 @@ class TaskModels:
 
 
 def build_task_models(data: TaskSamples, phases, sources: dict | None = None,
-                      max_denominator=10**6) -> TaskModels:
+                      max_denominator=10**6, pessimism: float = 0.0) -> TaskModels:
     """Exact MDPs per phase; ``sources[i]`` replaces the samples of phase i (reuse: another
     task's samples, already re-indexed to phase i) or is added to them (``("add", samples)``:
     recycle)."""
@@ -526,7 +533,7 @@ def build_task_models(data: TaskSamples, phases, sources: dict | None = None,
             d = TaskSamples.concat([src[1], data])
         else:
             d = src
-        e = phase_estimate(d, i, ph, max_denominator)
+        e = phase_estimate(d, i, ph, max_denominator, pessimism)
         ests.append(e)
         mdps.append(e.to_mdp())
     ifs = []

@@ -161,6 +161,15 @@ def test_stack_models_check_compose_and_satisfy_theorem3_report(stack_data):
         assert t.shape == (M.n_states,)
 
 
+def test_pessimistic_models_lower_rare_pairs_most(stack_data):
+    phases = phases_for("stack")
+    plain, pess = build_task_models(stack_data, phases), build_task_models(stack_data, phases, pessimism=1.0)
+    pess.check()
+    for a, b in zip(plain.ests, pess.ests):
+        np.testing.assert_allclose(a.R_float - b.R_float, 1.0 / np.sqrt(a.n))
+        assert (a.counts != b.counts).nnz == 0
+
+
 def test_reuse_sources_replace_and_recycle_adds(stack_data):
     phases = phases_for("stack")
     half = stack_data.select(stack_data.episode < 20)
@@ -260,6 +269,7 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
     assert yaw_servo(3.0, -3.0) == pytest.approx((2 * np.pi - 6.0) / 0.5)  # across the +-pi seam
     assert yaw_servo(0.0, 1.2) == 1.0 and yaw_servo(0.0, -1.2) == -1.0
     assert [t for t, spec in TASKS.items() if spec.servo_yaw] == ["nut"]
+    assert [t for t, spec in TASKS.items() if spec.eval_pessimism] == ["can"]
 
 
 def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
