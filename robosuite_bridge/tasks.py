@@ -331,7 +331,10 @@ class PlaceDiscretizer(_Phase):
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def command(self, a, F, ctx):
-        return self.moves[int(a)].copy()
+        m = self.moves[int(a)].copy()
+        if self.hold_open and np.asarray(F)[CMD] < 0:
+            m[3] = -1.0
+        return m
 
     def reward(self, F, F2, succ2):
         d0 = np.linalg.norm(self.offset(F), axis=1)
@@ -348,6 +351,11 @@ class PlaceDiscretizer(_Phase):
         F = np.asarray(F)
         return bool(F[5] < F[TABLE] + self.fall_z)
 
+    hold_open: bool = False
+    """Once ``open`` has been commanded (gripper command < 0), the moves keep the gripper
+    open instead of closing it again.  Nut: the released nut needs several steps to slide
+    down the peg, and re-closing on the handle stopped it (0 successes in 274 training
+    episodes, 21 of them opening inside the release box)."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -401,7 +409,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
             # ~0.37 m short of it: release prior box 6 cm, horizon 40 (measured, see docs)
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=40)
-                       if spec.name == "can" else PlaceDiscretizer(edges_xy=NUT_XY, horizon=40)
+                       if spec.name == "can" else PlaceDiscretizer(edges_xy=NUT_XY, horizon=40, hold_open=True)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ValueError(p)

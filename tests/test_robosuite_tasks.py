@@ -331,6 +331,9 @@ def test_can_bins_and_nominal_priors():
     assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
     nut_place = phases_for("nut")[2]
     assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 40
+    opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0)
+    assert nut_place.command(0, opened, {})[3] == -1.0 and nut_place.command(0, closed, {})[3] == 1.0
+    assert phases_for("stack")[2].command(0, opened, {})[3] == 1.0  # Stack, Can: moves close the gripper
     for ph in (can[2], can[3]):
         kind, c2, rew = ph.nominal_prior()
         assert kind == "nominal" and c2.shape == rew.shape == (ph.n_cells, ph.n_actions)
