@@ -81,7 +81,11 @@ def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict,
 
 def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: int, eval_episodes: int,
         gamma: float = 0.95, epsilon: float = 0.1, lift: TaskSamples | None = None, report=True,
-        log=print, env=None) -> list[dict]:
+        log=print, env=None, exploit_every: int = 2) -> list[dict]:
+    """Train ``steps`` simulator steps, evaluating every ``eval_every``.  Every
+    ``exploit_every``-th training episode runs the greedy policy that is evaluated (the
+    composite optimum of the current exact models) instead of the explorer: its samples
+    correct the rarely sampled pairs that policy relies on (0: explore only)."""
     phases = phases_for(task)
     sources, frozen = sources_for(method, task, lift)
     own_env = env is None
@@ -118,7 +122,11 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 continue
             k = len(eps)
             rng = np.random.default_rng([seed, k])
-            if mono is not None:
+            exploit = exploit_every > 0 and k % exploit_every == exploit_every - 1
+            if mono is not None and exploit:
+                choose, _ = mono_chooser(mono, data, gamma)
+                ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
+            elif mono is not None:
                 est = mono.estimate(data)
                 Q = mono.q_explore(est, gamma)
                 nA = mono.n_actions
@@ -131,8 +139,9 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
-                ep, _, st, _ = run_task_episode(env, phases, lambda i, c, x=ex, r=rng: x.act(i, c, r), [seed, k],
-                                                episode=k)
+                act = (greedy_chooser(phases, data, sources, gamma, ex, TASKS[task].eval_pessimism)[0] if exploit
+                       else lambda i, c, x=ex, r=rng: x.act(i, c, r))
+                ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
             n += st
@@ -144,22 +153,30 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     return rows
 
 
-def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism=0.0):
+def greedy_chooser(phases, data, sources, gamma, fallback, pessimism=0.0, report=False):
+    """The policy evaluated (and run in exploit episodes): the composite optimum of the exact
+    models, pulled back per phase; where a model has no action at a cell, ``fallback``'s
+    greedy action (counted).  Returns (choose, (policy, fallback counter))."""
     models = build_task_models(data, phases, sources, pessimism=pessimism)
     models.check()
     pol = solve_task(models, gamma, report=report)
-    if report:
-        log(f"  forward-moving: {pol.forward_moving}")
-        log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
-    fb = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
     nfb = [0]
 
     def choose(i, c):
         a = pol.tables[i][c]
         if a < 0:
             nfb[0] += 1
-            return fb.act(i, c, None, 0.0)
+            return fallback.act(i, c, None, 0.0)
         return int(a)
+    return choose, (pol, nfb)
+
+
+def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism=0.0):
+    fb = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
+    choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, fb, pessimism, report)
+    if report:
+        log(f"  forward-moving: {pol.forward_moving}")
+        log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
     wins, steps, why = 0, 0, {}
     for j in range(n_eps):
         _, ok, st, r = run_task_episode(env, phases, choose, [seed, 1_000_000 + j], record=False)
@@ -171,7 +188,9 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
             "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
 
 
-def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
+def mono_chooser(mono, data, gamma):
+    """The baseline's greedy policy: value iteration on its exact model; where it has no
+    action, the exploration Q's argmax (counted).  Returns (choose, fallback counter)."""
     import catmdp
 
     est = mono.estimate(data)
@@ -187,6 +206,11 @@ def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
             return int(table[s])
         nfb[0] += 1
         return int(np.argmax(Q[s])) if s < len(Q) else 0
+    return choose, nfb
+
+
+def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
+    choose, nfb = mono_chooser(mono, data, gamma)
     wins, steps, why = 0, 0, {}
     for j in range(n_eps):
         _, ok, st, r = run_mono_episode(env, mono, choose, [seed, 1_000_000 + j], horizon, record=False)
@@ -353,6 +377,8 @@ def main(argv=None) -> int:
                     help="Lift samples for reuse/recycle: a TaskSamples .npz or a SampleStore dir "
                          f"(default OUT/lift/compositional/seed_K/samples.npz, else {LEGACY_LIFT})")
     ap.add_argument("--no-report", action="store_true")
+    ap.add_argument("--exploit-every", type=int, default=2,
+                    help="every N-th training episode runs the evaluated greedy policy (0: never)")
     ap.add_argument("--summary", action="store_true",
                     help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md)")
     a = ap.parse_args(argv)
@@ -383,7 +409,7 @@ def main(argv=None) -> int:
                     lift = load_lift_samples(src)
                     print(f"[{t}/{m}/seed {s}] reusing {len(lift)} Lift samples from {src}")
                 run(t, m, s, a.steps, out, a.eval_every, a.eval_episodes, a.gamma, a.epsilon, lift,
-                    report=not a.no_report)
+                    report=not a.no_report, exploit_every=a.exploit_every)
     rows = collect(out)
     _write(out / "curves.csv", rows)
     print(json.dumps({"curves": str(out / "curves.csv"), "figures": plot(out, rows, tasks)}))

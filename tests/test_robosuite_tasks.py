@@ -261,6 +261,20 @@ def test_study_resumes_a_killed_run_to_the_same_result(tmp_path):
     assert len(list((root / "episodes").glob("ep_*.npz"))) == n_files
 
 
+def test_exploit_episodes_run_the_evaluated_policy(tmp_path, monkeypatch):
+    from robosuite_bridge import study
+
+    calls = []
+    real = study.greedy_chooser
+    monkeypatch.setattr(study, "greedy_chooser", lambda *a, **k: calls.append(1) or real(*a, **k))
+    quiet = dict(env=FakeStack(), log=lambda *_: None)
+    study.run("stack", "compositional", 0, 300, tmp_path / "x", 300, 1, exploit_every=0, **quiet)
+    assert calls == [1]  # the one evaluation only
+    study.run("stack", "compositional", 0, 300, tmp_path / "y", 300, 1, exploit_every=2, **quiet)
+    n_eps = len(list((tmp_path / "y" / "stack" / "compositional" / "seed_0" / "episodes").glob("*.npz")))
+    assert len(calls) - 2 == n_eps // 2  # every second training episode, plus the evaluation
+
+
 def test_yaw_servo_turns_the_short_way_modulo_pi():
     from robosuite_bridge.tasks import TASKS, yaw_servo
 
