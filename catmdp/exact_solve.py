@@ -926,6 +926,14 @@ def _exact_q_argmax(M: MDP, values, gamma) -> np.ndarray:
     numQ, mult, _ = _bellman(M, n_all, D, g)
     nq, ml = numQ.tolist(), mult.tolist()
     Qf = np.array([n / (c * D) for n, c in zip(nq, ml)], dtype=np.float64)
+    return _argmax_mask(M, Qf, lambda a, b: nq[a] * ml[b] > nq[b] * ml[a],
+                        lambda a, b: nq[a] * ml[b] == nq[b] * ml[a])
+
+
+def _argmax_mask(M: MDP, Qf: np.ndarray, greater, equal) -> np.ndarray:
+    """Exact argmax mask over actions from a monotone float image ``Qf`` of Q (every exact
+    maximizer has its state's largest float) and exact comparisons ``greater(a, b)``,
+    ``equal(a, b)`` between actions, made only among those candidates."""
     mask = np.zeros(M.n_actions, dtype=bool)
     if M.n_actions == 0:
         return mask
@@ -935,12 +943,10 @@ def _exact_q_argmax(M: MDP, values, gamma) -> np.ndarray:
     best: dict = {}
     for a in cand:
         s = int(M.psi[a])
-        b = best.get(s)
-        if b is None or nq[a] * ml[b] > nq[b] * ml[a]:
+        if s not in best or greater(a, best[s]):
             best[s] = a
     for a in cand:
-        b = best[int(M.psi[a])]
-        mask[a] = nq[a] * ml[b] == nq[b] * ml[a]
+        mask[a] = equal(a, best[int(M.psi[a])])
     return mask
 
 
@@ -1007,18 +1013,7 @@ def exact_optimal_actions(M: MDP, Q) -> np.ndarray:
         Qf = np.array([float(v) for v in fr], dtype=np.float64)
     except OverflowError:
         Qf = np.zeros(M.n_actions)  # no prefilter: every action is a candidate
-    fmax = np.full(M.n_states, -np.inf)
-    np.maximum.at(fmax, M.psi, Qf)
-    cand = np.flatnonzero(Qf == fmax[M.psi]).tolist()
-    best: dict = {}
-    for a in cand:
-        s = int(M.psi[a])
-        if s not in best or fr[a] > best[s]:
-            best[s] = fr[a]
-    mask = np.zeros(M.n_actions, dtype=bool)
-    for a in cand:
-        mask[a] = fr[a] == best[int(M.psi[a])]
-    return mask
+    return _argmax_mask(M, Qf, lambda a, b: fr[a] > fr[b], lambda a, b: fr[a] == fr[b])
 
 
 def _float_candidate(M: MDP, g: Fraction) -> np.ndarray:
