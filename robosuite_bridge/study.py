@@ -93,8 +93,11 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     root = Path(out) / task / method / f"seed_{seed}"
     (root / "episodes").mkdir(parents=True, exist_ok=True)
     eps, rows = resume(root)
+
+    def new_steps(ep):  # the steps whose samples build models (not those of frozen, reused phases)
+        return len(ep) if method == "baseline" else int(np.sum(~np.isin(ep.phase, frozen)))
     n = sum(len(e) for e in eps)
-    sampled = sum(int(np.sum(~np.isin(e.phase, frozen))) if method != "baseline" else len(e) for e in eps)
+    sampled = sum(new_steps(e) for e in eps)
     if eps:
         log(f"[{task}/{method}/seed {seed}] resuming: {len(eps)} episodes, {n} steps, {len(rows)} checkpoints")
     t0 = time.time() - (float(rows[-1]["wall_s"]) if rows else 0.0)
@@ -145,7 +148,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
             n += st
-            sampled += int(np.sum(~np.isin(ep.phase, frozen))) if mono is None else st
+            sampled += new_steps(ep)
         TaskSamples.concat(eps).save(root / "samples.npz")
     finally:
         if own_env:
@@ -284,8 +287,8 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
             if r["task"] == task and r["method"] == method:
                 per.setdefault(int(r["seed"]), []).append((int(r["train_steps"]), float(r["success_rate"])))
         k = min(len(v) for v in per.values())
-        steps = np.array([max(sorted(v)[i][0] for v in per.values()) for i in range(k)])
-        succ = np.array([[sorted(v)[i][1] for i in range(k)] for v in per.values()])
+        cp = np.array([sorted(v)[:k] for v in per.values()])  # (seed, checkpoint, (steps, success))
+        steps, succ = cp[:, :, 0].max(axis=0).astype(np.int64), cp[:, :, 1]
         mean = succ.mean(axis=0)
         hit = np.flatnonzero(mean >= 0.9 - 1e-9)
         row = {"task": task, "method": method, "seeds": len(per), "steps": int(steps[-1]),

@@ -67,7 +67,7 @@ class TaskSpec:
     """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
     with a fixed orientation a scripted grasp of the handle lifted the nut in 5 of 8
-    placements (diagonal handles slip), aligned in 8 of 8 (measured, see docs)."""
+    placements (diagonal handles slip), servoed through this class in 10 of 10 (see docs)."""
 
 
 TASKS = {
@@ -89,9 +89,12 @@ def yaw_servo(hand_yaw, target_yaw, gain: float = 0.5) -> float:
 # ------------------------------------------------------------- phases
 class _Phase:
     """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
-    goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon."""
+    goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon,
+    task_reward (the bonus its reward pays on its goal), done_cell (the absorbing cell that
+    successful transitions enter, or None)."""
 
     horizon = 25
+    done_cell: int | None = None
 
     def abort(self, F, ctx) -> bool:
         return False
@@ -109,6 +112,7 @@ class ReachPhase(_Phase):
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells)
     n_actions = property(lambda s: s.d.n_actions)
+    task_reward = property(lambda s: s.d.task_reward)
 
     def cells(self, F):
         return self.d.cells(np.atleast_2d(F)[:, :12])
@@ -166,6 +170,7 @@ class LiftPhase(_Phase):
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells)
     n_actions = property(lambda s: s.d.n_actions)
+    task_reward = property(lambda s: s.d.task_reward)
 
     def cells(self, F):
         return self.d.cells(F)
@@ -488,7 +493,7 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6, pessimi
     m = data.phase == i
     F, F2 = data.F[m], data.F2[m]
     c, c2 = ph.cells(F), ph.cells(F2)
-    if hasattr(ph, "done_cell"):  # success is absorbing (the last phase)
+    if ph.done_cell is not None:  # success is absorbing (the last phase)
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
@@ -630,7 +635,8 @@ class PhaseExplorer:
     def __init__(self, data: TaskSamples, phases, gamma=0.95, epsilon=0.1, sources=None, nominal=True,
                  warm: PhaseExplorer | None = None):
         """``warm``: the previous episode's explorer; its values start value iteration
-        (recycling, as ``catmdp.recycle``: the fixed point is the same, ~4x fewer sweeps)."""
+        (recycling, as ``catmdp.recycle``: the same fixed point; measured on Can's 29k
+        samples, 0.32 s -> 0.14 s, identical greedy actions)."""
         from .loop import Explorer, StudyConfig
 
         self.phases, self.epsilon = phases, epsilon
@@ -647,7 +653,7 @@ class PhaseExplorer:
             elif nominal and hasattr(ph, "nominal_prior"):
                 prior = ph.nominal_prior()
             else:
-                prior = ("optimistic", getattr(ph, "task_reward", 10.0) + 0.1)
+                prior = ("optimistic", ph.task_reward + 0.1)
             V0 = None if warm is None else warm.q[i].max(axis=1)
             self.q.append(shim._solve(est, prior, terminal=list(ph.terminal_cells()), V0=V0))
 
@@ -699,11 +705,6 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
                     np.asarray(rows["phase"], np.int8), np.asarray(rows["action"], np.int16),
                     np.asarray(rows["success"], bool), np.full(n, episode, np.int64))
     return s, success, steps, reason
-
-
-def _task_reward(p) -> float:
-    """A phase's task bonus (its own field, or its discretizer's)."""
-    return float(p.task_reward if hasattr(p, "task_reward") else p.d.task_reward)
 
 
 # ------------------------------------------------------------ baseline
@@ -768,14 +769,13 @@ class Monolithic:
         and the final task reward on success."""
         F, F2, succ2 = np.atleast_2d(F), np.atleast_2d(F2), np.asarray(succ2, dtype=bool)
         st, st2 = self.stage(F), self.stage(F2)
-        bonus = np.array([_task_reward(p) for p in self.phases])
+        bonus = np.array([float(p.task_reward) for p in self.phases])
         potential = np.concatenate([[0.0], np.cumsum(bonus[:-1])])  # Phi(stage)
         r = potential[st2] - potential[st] + bonus[-1] * succ2
         for i, p in enumerate(self.phases):
             m = st == i
-            if m.any():  # the stage's shaping: its reward without its own task bonus
-                own = succ2[m] if i == len(self.phases) - 1 else p.goal(F2[m], succ2[m])
-                r[m] += p.reward(F[m], F2[m], succ2[m]) - bonus[i] * own
+            if m.any():  # the stage's shaping: its reward without its own task bonus (paid on its goal)
+                r[m] += p.reward(F[m], F2[m], succ2[m]) - bonus[i] * p.goal(F2[m], succ2[m])
         return r
 
     def estimate(self, data: TaskSamples):
