@@ -335,10 +335,23 @@ class PlaceDiscretizer(_Phase):
         F = np.atleast_2d(F)
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
+    def start(self, F, ctx):
+        ctx.pop("release_at", None)
+
     def command(self, a, F, ctx):
+        """Action a's command.  ``open`` (no move): with ``release_hold_gain`` > 0 the hand is
+        servoed to where the current run of ``open`` began.  With ``hold_open``, every action
+        after the first ``open`` of the phase keeps the gripper opening."""
         m = self.moves[int(a)].copy()
-        if self.hold_open and np.asarray(F)[CMD] < 0:
+        F = np.asarray(F)
+        if not np.any(m[:3]):
+            at = ctx.setdefault("release_at", F[HAND].copy())
+            if self.release_hold_gain > 0:
+                m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
+        elif self.hold_open and "release_at" in ctx:
             m[3] = -1.0
+        else:
+            ctx.pop("release_at", None)
         return m
 
     def reward(self, F, F2, succ2):
@@ -357,10 +370,20 @@ class PlaceDiscretizer(_Phase):
         return bool(F[5] < F[TABLE] + self.fall_z)
 
     hold_open: bool = False
-    """Once ``open`` has been commanded (gripper command < 0), the moves keep the gripper
-    open instead of closing it again.  Nut: the released nut needs several steps to slide
-    down the peg, and re-closing on the handle stopped it (0 successes in 274 training
-    episodes, 21 of them opening inside the release box)."""
+    """Once ``open`` has been commanded in the phase, the moves keep the gripper opening
+    instead of closing it again.  Nut: the released nut needs several steps to slide down
+    the peg, and re-closing on the handle stopped it (0 successes in 274 training episodes,
+    21 of them opening inside the release box).  The commitment is the first ``open``, not
+    the gripper command's sign (as first built): the gripper command moves 0.2 per step, so
+    ``open`` from a closed grip took 5 steps to reach 0, the hand drifted out of the release
+    cell on 21% of those steps and the moves there re-closed the grip (traced: 8 of 10
+    evaluation failures of seed 4 at 30k); and 5% of Nut's place phases began with the
+    command still below 0 (the nut is raised while the gripper closes), where the moves
+    opened a grip that had never been released."""
+    release_hold_gain: float = 0.0
+    """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
+    with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
+    in z, measured on seed 4's 30k samples)."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -407,14 +430,18 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
                                                   LiftDiscretizer().edges_zo, raise_height=h),
-                                 last=(i == len(spec.phases) - 1)))
+                                 last=(i == len(spec.phases) - 1),
+                                 # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
+                                 # step; 25 cut off training lifts (seed 0, last half of the 40k:
+                                 # 106 of 114 lift failures at the horizon; measured, see docs)
+                                 horizon=40 if spec.name == "can" else 25))
         elif p == "transport":
             out.append(TransportDiscretizer())
         elif p == "place":
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
             # ~0.37 m short of it: release prior box 6 cm, horizon 40 (measured, see docs)
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=40)
-                       if spec.name == "can" else PlaceDiscretizer(edges_xy=NUT_XY, horizon=40, hold_open=True)
+                       if spec.name == "can" else PlaceDiscretizer(edges_xy=NUT_XY, horizon=40, hold_open=True, release_hold_gain=2.0)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ValueError(p)

@@ -346,8 +346,24 @@ def test_can_bins_and_nominal_priors():
     nut_place = phases_for("nut")[2]
     assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 40
     opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0)
-    assert nut_place.command(0, opened, {})[3] == -1.0 and nut_place.command(0, closed, {})[3] == 1.0
-    assert phases_for("stack")[2].command(0, opened, {})[3] == 1.0  # Stack, Can: moves close the gripper
+    OPEN = nut_place.n_actions - 1
+    assert nut_place.command(0, opened, {})[3] == 1.0  # command < 0 but never released here: hold on
+    ctx: dict = {}
+    nut_place.start(closed, ctx)
+    assert nut_place.command(0, closed, ctx)[3] == 1.0
+    assert nut_place.command(OPEN, closed, ctx).tolist() == [0.0, 0.0, 0.0, -1.0]  # hand at the release point
+    drifted = fv([0, 0, 0.99], [0, 0, 0.99], 0.05, 0.8)
+    c = nut_place.command(OPEN, drifted, ctx)
+    assert c[3] == -1.0 and c[2] > 0 and c[:2].tolist() == [0.0, 0.0]  # servoed back up to z = 1.0
+    assert nut_place.command(0, drifted, ctx)[3] == -1.0  # released: the moves keep opening
+    nut_place.start(closed, ctx)
+    assert nut_place.command(0, closed, ctx)[3] == 1.0  # a new place phase starts unreleased
+    stack_place = phases_for("stack")[2]
+    ctx = {}
+    assert stack_place.command(OPEN, closed, ctx)[3] == -1.0
+    assert stack_place.command(0, opened, ctx)[3] == 1.0  # Stack, Can: moves close the gripper
+    assert not np.any(stack_place.command(OPEN, drifted, ctx)[:3])  # and ``open`` commands no motion
+    assert phases_for("can")[1].horizon == 40 and phases_for("stack")[1].horizon == 25
     for ph in (can[2], can[3]):
         kind, c2, rew = ph.nominal_prior()
         assert kind == "nominal" and c2.shape == rew.shape == (ph.n_cells, ph.n_actions)
