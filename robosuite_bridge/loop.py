@@ -62,68 +62,67 @@ class StudyConfig:
 
 
 # --------------------------------------------------------------- exploration
-class Explorer:
-    """Greedy-in-the-model exploration policy for both phases (float, internal).
+def explore_q(est, prior, terminal, gamma: float, iters: int = 300, V0=None) -> np.ndarray:
+    """Q over all (cell, action) by value iteration on the empirical model of ``est``, the
+    ``prior`` standing in for unsampled pairs: ``("optimistic", v)`` (R-max: worth v) or
+    ``("nominal", next_cell, reward)`` (arrays n_cells x n_actions, one step then the
+    values); terminal cells are worth 0.  From V0 (a previous episode's values: warm start,
+    the same fixed point) or zeros; stops when a sweep changes V by < 1e-6 (float, internal:
+    exploration and the evaluation fallback, never a reported value)."""
+    nC, nA = est.n_cells, est.n_actions
+    if len(est.pairs):
+        rows = est.pairs[:, 0] * nA + est.pairs[:, 1]
+        P = sp.csr_array(est.counts.astype(np.float64) / np.maximum(est.n, 1)[:, None])
+    else:
+        rows = np.zeros(0, np.int64)
+    term = np.zeros(nC, dtype=bool)
+    term[list(terminal)] = True
+    V = np.zeros(nC) if V0 is None else np.where(term, 0.0, V0)
+    Q = np.empty((nC, nA))
+    for _ in range(iters):
+        Q[:] = prior[2] + gamma * V[prior[1]] if prior[0] == "nominal" else prior[1]
+        if len(rows):
+            Q.ravel()[rows] = est.R_float + gamma * (P @ V)
+        V2 = Q.max(axis=1)
+        V2[term] = 0.0
+        if np.max(np.abs(V2 - V)) < 1e-6:
+            break
+        V = V2
+    return Q
 
-    Q over all (cell, action): sampled pairs use the empirical model; unsampled reach
-    pairs a nominal prior (offset moves by ``nominal_gain * command`` from the cell's
-    centre, distance reward), unsampled lift pairs the optimistic value ``v_max``.
-    Used for exploration and as the evaluation fallback where the exact model has no
-    action at a cell (counted and reported)."""
+
+def reach_prior(r: ReachDiscretizer):
+    """The reach prior of ``explore_q``: the offset moves by ``nominal_gain`` x command from
+    the cell's centre (speed ``nominal_speed`` x the command's size), distance reward plus
+    the task reward on entering the goal cell."""
+    centers = r.grid.center(np.arange(r.n_cells))[:, :3]
+    cells2, rew = [], []
+    for a in range(r.n_actions):
+        nxt = centers + r.nominal_gain * r.moves[a]
+        x = nxt
+        if r.speed_edges:
+            x = np.hstack([nxt, np.full((len(nxt), 1), r.nominal_speed * float(np.abs(r.moves[a]).max()))])
+        c2 = r.grid.cells(x)
+        cells2.append(c2)
+        rew.append(np.linalg.norm(centers, axis=1) - np.linalg.norm(nxt, axis=1)
+                   + r.task_reward * (c2 == r.goal_cell))
+    return ("nominal", np.stack(cells2, 1), np.stack(rew, 1))
+
+
+class Explorer:
+    """Greedy-in-the-model exploration policy for both phases (``explore_q``): unsampled
+    reach pairs the nominal prior (``reach_prior``), unsampled lift pairs the optimistic
+    value ``v_max``.  Used for exploration and as the evaluation fallback where the exact
+    model has no action at a cell (counted and reported)."""
 
     def __init__(self, data: EpisodeSamples, cfg: StudyConfig):
+        from .model import _success_cells
+
         self.cfg = cfg
         er, el = estimates(data, cfg.reach, cfg.lift, cfg.max_denominator, cfg.reward_mode)
-        self.q_reach = self._solve(er, self._reach_prior(), terminal=[cfg.reach.goal_cell])
+        self.q_reach = explore_q(er, reach_prior(cfg.reach), [cfg.reach.goal_cell], cfg.gamma)
         v_max = cfg.lift.task_reward + 0.1
-        from .model import _success_cells
-        self.q_lift = self._solve(el, ("optimistic", v_max), terminal=list(_success_cells(cfg.lift)))
-
-    def _reach_prior(self):
-        r = self.cfg.reach
-        c = np.arange(r.n_cells)
-        centers = r.grid.center(c)[:, :3]
-        cells2, rew = [], []
-        for a in range(r.n_actions):
-            nxt = centers + r.nominal_gain * r.moves[a]
-            x = nxt
-            if r.speed_edges:
-                speed = np.full((len(nxt), 1), r.nominal_speed * float(np.abs(r.moves[a]).max()))
-                x = np.hstack([nxt, speed])
-            c2 = r.grid.cells(x)
-            cells2.append(c2)
-            rew.append(np.linalg.norm(centers, axis=1) - np.linalg.norm(nxt, axis=1)
-                       + r.task_reward * (c2 == r.goal_cell))
-        return ("nominal", np.stack(cells2, 1), np.stack(rew, 1))
-
-    def _solve(self, est, prior, terminal, iters: int = 300, V0=None):
-        """Q of value iteration on the empirical model with the prior for unsampled pairs,
-        from V0 (a previous episode's values: warm start, same fixed point) or zeros."""
-        nC, nA, g = est.n_cells, est.n_actions, self.cfg.gamma
-        R = np.zeros((nC, nA))
-        if len(est.pairs):
-            R[est.pairs[:, 0], est.pairs[:, 1]] = est.R_float
-            P = est.counts.astype(np.float64) / np.maximum(est.n, 1)[:, None]
-            P = sp.csr_array(P)
-        rows = est.pairs[:, 0] * nA + est.pairs[:, 1] if len(est.pairs) else np.zeros(0, np.int64)
-        term = np.zeros(nC, dtype=bool)
-        term[terminal] = True
-        V = np.zeros(nC) if V0 is None else np.where(term, 0.0, V0)
-        for _ in range(iters):
-            Q = np.empty((nC, nA))
-            if prior[0] == "nominal":
-                Q[:] = prior[2] + g * V[prior[1]]
-            else:
-                Q[:] = prior[1]
-            if len(rows):
-                Q.ravel()[rows] = R.ravel()[rows] + g * (P @ V)
-            V2 = Q.max(axis=1)
-            V2[term] = 0.0
-            if np.max(np.abs(V2 - V)) < 1e-6:
-                V = V2
-                break
-            V = V2
-        return Q
+        self.q_lift = explore_q(el, ("optimistic", v_max), list(_success_cells(cfg.lift)), cfg.gamma)
 
     def act(self, phase: int, cell: int, rng, epsilon: float | None = None) -> int:
         q = (self.q_reach if phase == 0 else self.q_lift)[cell]

@@ -31,7 +31,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 
 from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W
 from .samples import Estimate, estimate
@@ -655,16 +654,17 @@ def solve_task(models: TaskModels, gamma=0.95, mode="composite", report=False) -
 
 # ---------------------------------------------------------- exploration
 class PhaseExplorer:
-    """Greedy in the empirical model of each phase; unsampled pairs are optimistic
-    (``v_max``), except reach (the nominal displacement prior of ``loop.Explorer``) and,
-    with ``nominal=True`` (default), transport and place (their ``nominal_prior``).  Also the evaluation fallback where a model has no action."""
+    """Greedy in the empirical model of each phase (``loop.explore_q``); unsampled pairs are
+    optimistic (the task reward + 0.1), except reach (``loop.reach_prior``) and, with
+    ``nominal=True`` (default), transport and place (their ``nominal_prior``).  Also the
+    evaluation fallback where a model has no action."""
 
     def __init__(self, data: TaskSamples, phases, gamma=0.95, epsilon=0.1, sources=None, nominal=True,
                  warm: PhaseExplorer | None = None):
         """``warm``: the previous episode's explorer; its values start value iteration
         (recycling, as ``catmdp.recycle``: the same fixed point; measured on Can's 29k
         samples, 0.32 s -> 0.14 s, identical greedy actions)."""
-        from .loop import Explorer, StudyConfig
+        from .loop import explore_q, reach_prior
 
         self.phases, self.epsilon = phases, epsilon
         sources = sources or {}
@@ -673,16 +673,14 @@ class PhaseExplorer:
             src = sources.get(i)
             d = data if src is None else (TaskSamples.concat([src[1], data]) if isinstance(src, tuple) else src)
             est = phase_estimate(d, i, ph)
-            shim = Explorer.__new__(Explorer)
-            shim.cfg = StudyConfig(reach=ph.d if isinstance(ph, ReachPhase) else ReachDiscretizer(), gamma=gamma)
             if isinstance(ph, ReachPhase):
-                prior = shim._reach_prior()
+                prior = reach_prior(ph.d)
             elif nominal and hasattr(ph, "nominal_prior"):
                 prior = ph.nominal_prior()
             else:
                 prior = ("optimistic", ph.task_reward + 0.1)
             V0 = None if warm is None else warm.q[i].max(axis=1)
-            self.q.append(shim._solve(est, prior, terminal=list(ph.terminal_cells()), V0=V0))
+            self.q.append(explore_q(est, prior, ph.terminal_cells(), gamma, V0=V0))
 
     def act(self, i, cell, rng, epsilon=None):
         q = self.q[i][cell]
@@ -811,25 +809,12 @@ class Monolithic:
         return estimate(s, data.action.astype(np.int64), s2, self.reward(data.F, data.F2, data.success),
                         len(self.index), self.n_actions)
 
-    def q_explore(self, est, gamma=0.95, v_max=10.1, terminal=(0,), iters=300):
-        nC, nA = est.n_cells, est.n_actions
-        Q = np.full((nC, nA), v_max)
-        if not len(est.pairs):
-            return Q
-        P = sp.csr_array(est.counts.astype(np.float64) / np.maximum(est.n, 1)[:, None])
-        rows = est.pairs[:, 0] * nA + est.pairs[:, 1]
-        term = np.zeros(nC, bool)
-        term[list(terminal)] = True
-        V = np.zeros(nC)
-        for _ in range(iters):
-            Q[:] = v_max
-            Q.ravel()[rows] = est.R_float + gamma * (P @ V)
-            V2 = Q.max(axis=1)
-            V2[term] = 0
-            if np.max(np.abs(V2 - V)) < 1e-6:
-                break
-            V = V2
-        return Q
+    def q_explore(self, est, gamma=0.95):
+        """The exploration Q (``loop.explore_q``): unsampled pairs optimistic (R-max,
+        the task reward + 0.1), ``DONE`` terminal."""
+        from .loop import explore_q
+
+        return explore_q(est, ("optimistic", self.phases[-1].task_reward + 0.1), (0,), gamma)
 
 
 def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, record=True, episode=0):
