@@ -344,7 +344,7 @@ def test_can_bins_and_nominal_priors():
     can = phases_for("can")
     assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
     nut_place = phases_for("nut")[2]
-    assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 40
+    assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 60 == can[3].horizon
     opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0)
     OPEN = nut_place.n_actions - 1
     assert nut_place.command(0, opened, {})[3] == 1.0  # command < 0 but never released here: hold on
