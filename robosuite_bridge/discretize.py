@@ -290,10 +290,21 @@ class LiftDiscretizer:
             success2 = self.is_success(F2)
         return r + self.task_reward * np.asarray(success2, dtype=np.float64)
 
+    def success_height(self) -> float:
+        """Height over the table the object must exceed: robosuite Lift's 0.04."""
+        return 0.04
+
     def is_success(self, F) -> np.ndarray:
         """robosuite Lift's check: cube centre above table + 0.04 (same formula)."""
         F = np.atleast_2d(F)
-        return F[:, 5] > F[:, TABLE] + 0.04
+        return F[:, 5] > F[:, TABLE] + self.success_height()
+
+    def success_cells(self) -> tuple[int, ...]:
+        """The cells whose object-height bin lies entirely above ``success_height`` (the
+        success test is a union of them when the height is an edge; terminal)."""
+        b = self.grid.unravel(np.arange(self.n_cells))
+        lo = np.concatenate([[-np.inf], np.asarray(self.edges_zo)])[b[:, 0]]
+        return tuple(np.flatnonzero(lo >= self.success_height()).tolist())
 
     def interface_cell(self, cube_half: float = 0.021, width_open: float = 0.08) -> int:
         """The lift cell of every ``reached`` state: cube resting on the table, hand at the

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 
 from .discretize import LiftDiscretizer, ReachDiscretizer
 from .model import build_models, estimates, solve
-from .samples import N_FEAT, EpisodeSamples, SampleStore, atomic_write_bytes
+from .samples import EpisodeSamples, SampleStore, atomic_write_bytes
 
 __all__ = ["Explorer", "StudyConfig", "evaluate", "run_episode", "run_seed", "CURVE_FIELDS"]
 
@@ -116,13 +116,11 @@ class Explorer:
     model has no action at a cell (counted and reported)."""
 
     def __init__(self, data: EpisodeSamples, cfg: StudyConfig):
-        from .model import _success_cells
-
         self.cfg = cfg
         er, el = estimates(data, cfg.reach, cfg.lift, cfg.max_denominator, cfg.reward_mode)
         self.q_reach = explore_q(er, reach_prior(cfg.reach), [cfg.reach.goal_cell], cfg.gamma)
         v_max = cfg.lift.task_reward + 0.1
-        self.q_lift = explore_q(el, ("optimistic", v_max), list(_success_cells(cfg.lift)), cfg.gamma)
+        self.q_lift = explore_q(el, ("optimistic", v_max), list(cfg.lift.success_cells()), cfg.gamma)
 
     def act(self, phase: int, cell: int, rng, epsilon: float | None = None) -> int:
         q = (self.q_reach if phase == 0 else self.q_lift)[cell]
@@ -135,48 +133,17 @@ class Explorer:
 
 # ----------------------------------------------------------------- episodes
 def run_episode(env, cfg: StudyConfig, choose, episode_seed, record: bool = True):
-    """One episode: observe, discretize, act (``choose(phase, cell) -> action``) until
-    robosuite's success, the phase horizons, or the lift-phase xy abort.
+    """One Lift episode (``tasks.run_task_episode`` over reach then lift, with ``cfg``'s
+    discretizers, horizons and xy abort): act (``choose(phase, cell) -> action``) until
+    robosuite's success, a phase horizon, or the lift-phase xy abort.
     Returns (samples, success, steps, reason)."""
-    env.reset(episode_seed)
-    F = env.feature_vector()
-    phase, t_phase = 0, 0
-    rows: dict[str, list] = {k: [] for k in ("F", "F2", "phase", "action", "success")}
-    success = False
-    steps = 0
-    reason = "success"
-    hold_xy = None
-    while True:
-        if phase == 0 and cfg.reach.is_goal(F)[0]:
-            phase, t_phase = 1, 0
-            hold_xy = F[0:2].copy()
-        if phase == 0 and t_phase >= cfg.reach_horizon:
-            reason = "reach_horizon"
-            break
-        if phase == 1 and t_phase >= cfg.lift_horizon:
-            reason = "lift_horizon"
-            break
-        if phase == 1 and np.linalg.norm(F[0:2] - F[3:5]) > cfg.xy_abort:
-            reason = "lift_xy_abort"
-            break
-        disc = cfg.reach if phase == 0 else cfg.lift
-        cell = int(disc.cells(F)[0])
-        a = int(choose(phase, cell))
-        env.step(cfg.reach.command(a) if phase == 0 else cfg.lift.command(a, F, hold_xy))
-        steps += 1
-        t_phase += 1
-        F2 = env.feature_vector()
-        success = env.success()
-        if record:
-            for k, v in (("F", F), ("F2", F2), ("phase", phase), ("action", a), ("success", success)):
-                rows[k].append(v)
-        F = F2
-        if success:
-            break
-    s = EpisodeSamples(np.asarray(rows["F"]).reshape(-1, N_FEAT), np.asarray(rows["F2"]).reshape(-1, N_FEAT),
-                       np.asarray(rows["phase"], dtype=np.int8), np.asarray(rows["action"], dtype=np.int16),
-                       np.asarray(rows["success"], dtype=bool))
-    return s, success, steps, reason
+    from .tasks import LiftPhase, ReachPhase, run_task_episode
+
+    phases = (ReachPhase(cfg.reach, horizon=cfg.reach_horizon),
+              LiftPhase(cfg.lift, horizon=cfg.lift_horizon, xy_abort=cfg.xy_abort, last=True))
+    s, success, steps, reason = run_task_episode(env, phases, choose, episode_seed, record)
+    return (EpisodeSamples(s.F, s.F2, s.phase, s.action, s.success), success, steps,
+            "lift_xy_abort" if reason == "lift_abort" else reason)
 
 
 def evaluate(env, cfg: StudyConfig, data: EpisodeSamples, seed: int, n_episodes: int | None = None):

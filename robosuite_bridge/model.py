@@ -86,16 +86,8 @@ def estimates(data: EpisodeSamples, reach: ReachDiscretizer, lift: LiftDiscretiz
     er = estimate(cr, data.action[r], cr2, rew_r, reach.n_cells, reach.n_actions,
                   max_denominator, exclude_cells=(reach.goal_cell,), pessimism=pessimism)
     el = estimate(cl, data.action[l_], cl2, rew_l, lift.n_cells, lift.n_actions, max_denominator,
-                  exclude_cells=_success_cells(lift), pessimism=pessimism)
+                  exclude_cells=lift.success_cells(), pessimism=pessimism)
     return er, el
-
-
-def _success_cells(lift: LiftDiscretizer) -> tuple[int, ...]:
-    """Lift cells whose object-height bin lies entirely above table + 0.04 (terminal)."""
-    g = lift.grid
-    b = g.unravel(np.arange(g.n_cells))
-    lo = np.concatenate([[-np.inf], np.asarray(lift.edges_zo)])[b[:, 0]]
-    return tuple(np.flatnonzero(lo >= 0.04).tolist())
 
 
 @dataclass

@@ -144,9 +144,8 @@ class RaiseDiscretizer(LiftDiscretizer):
         if self.raise_height not in self.edges_zo:
             object.__setattr__(self, "edges_zo", tuple(sorted(set(self.edges_zo) | {self.raise_height})))
 
-    def is_success(self, F):
-        F = np.atleast_2d(F)
-        return F[:, 5] > F[:, TABLE] + self.raise_height
+    def success_height(self) -> float:
+        return self.raise_height
 
 
 def raise_edges(h: float) -> tuple[float, ...]:
@@ -159,7 +158,7 @@ def raise_edges(h: float) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class LiftPhase(_Phase):
-    d: RaiseDiscretizer = field(default_factory=RaiseDiscretizer)
+    d: LiftDiscretizer = field(default_factory=RaiseDiscretizer)
     horizon: int = 25
     xy_abort: float = 0.03
     last: bool = False
@@ -192,10 +191,7 @@ class LiftPhase(_Phase):
         return self.d.is_success(F)
 
     def terminal_cells(self):
-        g = self.d.grid
-        b = g.unravel(np.arange(g.n_cells))
-        lo = np.concatenate([[-np.inf], np.asarray(self.d.edges_zo)])[b[:, 0]]
-        return tuple(np.flatnonzero(lo >= self.d.raise_height - 1e-12).tolist())
+        return self.d.success_cells()
 
     def abort(self, F, ctx):
         return bool(np.linalg.norm(np.asarray(F)[0:2] - np.asarray(F)[3:5]) > self.xy_abort)
@@ -729,7 +725,8 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
         if success:
             break
     n = len(rows["phase"])
-    s = TaskSamples(np.asarray(rows["F"]).reshape(-1, N_TASK_FEAT), np.asarray(rows["F2"]).reshape(-1, N_TASK_FEAT),
+    nF = len(F)  # N_TASK_FEAT; the Lift study's env (loop.run_episode): 12
+    s = TaskSamples(np.asarray(rows["F"]).reshape(-1, nF), np.asarray(rows["F2"]).reshape(-1, nF),
                     np.asarray(rows["phase"], np.int8), np.asarray(rows["action"], np.int16),
                     np.asarray(rows["success"], bool), np.full(n, episode, np.int64))
     return s, success, steps, reason

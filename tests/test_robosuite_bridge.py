@@ -105,9 +105,7 @@ def test_lift_success_matches_robosuite_formula_and_is_a_union_of_cells():
     lo = fv(CUBE, CUBE + [0, 0, 0.0189])  # centre at table + 0.0399
     hi = fv(CUBE, CUBE + [0, 0, 0.0191])
     assert not L.is_success(lo)[0] and L.is_success(hi)[0]
-    from robosuite_bridge.model import _success_cells
-
-    sc = set(_success_cells(L))
+    sc = set(L.success_cells())
     assert int(L.cells(hi)[0]) in sc and int(L.cells(lo)[0]) not in sc
 
 
