@@ -56,12 +56,14 @@ class TaskSpec:
     goal_dz: float = 0.0
     """Height of the place goal of the grasp point above its target reference (see TaskEnv)."""
     eval_pessimism: float = 0.0
-    """The models solved for evaluation lower each mean reward by c / sqrt(n)
-    (``samples.estimate``'s lower confidence bound).  Can: 1.0 -- its composite optimum
-    otherwise cycled through place pairs sampled once or twice whose noisy shaping rewards
-    summed positive (20 tuning episodes on placements [7, 2e6 + j], disjoint from the
-    evaluation placements, on the 20k-step samples of seed 0: success 0.00 -> 0.70); the
-    same c lowered Stack (0.80 -> 0.70) and Nut (0.30 -> 0.00), which keep 0."""
+    """The models solved for evaluation (and exploit episodes) lower each mean reward by
+    c / sqrt(n) (``samples.estimate``'s lower confidence bound).  Can and Nut: 1.0 -- their
+    composite optima otherwise cycled through, or pushed into, place pairs sampled a few
+    times whose noisy shaping rewards summed positive.  Tuned with 20 episodes on
+    placements [7, 2e6 + j], disjoint from the evaluation placements: Can (seed 0, 20k
+    samples) 0.00 -> 0.70; Nut (after the release and horizon fixes; seed 0 at 15k / 30k,
+    seed 1 at 30k samples) 0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75.  Stack keeps 0 (c = 1
+    gave 0.80 -> 0.70 on seed 0's 20k samples, measured before exploit episodes)."""
     servo_yaw: bool = False
     """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
@@ -72,7 +74,8 @@ class TaskSpec:
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045),
-    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, servo_yaw=True),
+    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, eval_pessimism=1.0,
+                    servo_yaw=True),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20, eval_pessimism=1.0),
 }
 
