@@ -55,15 +55,15 @@ class TaskSpec:
     column (Stack 0.84 m abs, table 0.80; Nut 0.90 m, table 0.82; Can 1.00 m, bin floor 0.80)."""
     goal_dz: float = 0.0
     """Height of the place goal of the grasp point above its target reference (see TaskEnv)."""
-    eval_pessimism: float = 0.0
+    eval_pessimism: float = 1.0
     """The models solved for evaluation (and exploit episodes) lower each mean reward by
-    c / sqrt(n) (``samples.estimate``'s lower confidence bound).  Can and Nut: 1.0 -- their
-    composite optima otherwise cycled through, or pushed into, place pairs sampled a few
-    times whose noisy shaping rewards summed positive.  Tuned with 20 episodes on
-    placements [7, 2e6 + j], disjoint from the evaluation placements: Can (seed 0, 20k
-    samples) 0.00 -> 0.70; Nut (after the release and horizon fixes; seed 0 at 15k / 30k,
-    seed 1 at 30k samples) 0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75.  Stack keeps 0 (c = 1
-    gave 0.80 -> 0.70 on seed 0's 20k samples, measured before exploit episodes)."""
+    c / sqrt(n) (``samples.estimate``'s lower confidence bound): without it the composite
+    optima cycled through, or pushed into, place pairs sampled a few times whose noisy
+    shaping rewards summed positive (traced on Can and Nut).  Tuned with 20 episodes on
+    placements [7, 2e6 + j], disjoint from the evaluation placements, c = 0 -> 1.0: Can
+    (seed 0, 20k samples) 0.00 -> 0.70; Nut (seed 0 at 15k / 30k, seed 1 at 30k samples)
+    0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75; Stack (seed 1 at 25k samples, with exploit
+    episodes) 0.65 -> 0.90 (before exploit episodes, seed 0 at 20k: 0.80 -> 0.70)."""
     servo_yaw: bool = False
     """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
@@ -74,9 +74,8 @@ class TaskSpec:
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045),
-    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, eval_pessimism=1.0,
-                    servo_yaw=True),
-    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20, eval_pessimism=1.0),
+    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, servo_yaw=True),
+    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
 }
 
 

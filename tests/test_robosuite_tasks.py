@@ -283,7 +283,7 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
     assert yaw_servo(3.0, -3.0) == pytest.approx((2 * np.pi - 6.0) / 0.5)  # across the +-pi seam
     assert yaw_servo(0.0, 1.2) == 1.0 and yaw_servo(0.0, -1.2) == -1.0
     assert [t for t, spec in TASKS.items() if spec.servo_yaw] == ["nut"]
-    assert [t for t, spec in TASKS.items() if spec.eval_pessimism] == ["nut", "can"]
+    assert {spec.eval_pessimism for spec in TASKS.values()} == {1.0}
 
 
 def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
