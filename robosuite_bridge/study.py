@@ -126,24 +126,26 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
             k = len(eps)
             rng = np.random.default_rng([seed, k])
             exploit = exploit_every > 0 and k % exploit_every == exploit_every - 1
-            if mono is not None and exploit:
-                choose, _ = mono_chooser(mono, data, gamma)
-                ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
-            elif mono is not None:
-                est = mono.estimate(data)
-                Q = mono.q_explore(est, gamma)
+            if mono is not None:
+                Q = mono.q_explore(mono.estimate(data), gamma)
                 nA = mono.n_actions
 
-                def choose(s, Q=Q, rng=rng, nA=nA):
+                def explore(s, Q=Q, rng=rng, nA=nA):
                     if s >= len(Q) or rng.random() < epsilon:
                         return int(rng.integers(nA))
                     q = Q[s]
                     return int(rng.choice(np.flatnonzero(q >= q.max() - 1e-12)))
+                choose = explore
+                if exploit:
+                    greedy, _, V = mono_chooser(mono, data, gamma)
+                    choose = frontier(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
-                act = (greedy_chooser(phases, data, sources, gamma, ex, TASKS[task].eval_pessimism)[0] if exploit
-                       else lambda i, c, x=ex, r=rng: x.act(i, c, r))
+                act = lambda i, c, x=ex, r=rng: x.act(i, c, r)  # noqa: E731
+                if exploit:
+                    greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, TASKS[task].eval_pessimism)
+                    act = frontier(greedy, lambda i, c, p=pol: p.values[i][c], act)
                 ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
@@ -154,6 +156,18 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
         if own_env:
             env.close()
     return rows
+
+
+def frontier(greedy, value, explore):
+    """The exploit episodes' policy: the greedy policy where its (pessimistic) model values
+    the state above 0, i.e. knows a path to the task's reward; the explorer elsewhere.
+    With the greedy policy alone, exploit episodes on Can (seed 1, 10k-25k steps) reached
+    place in 23-26 episodes per 5k steps and dithered there (V < 0: no known path), while
+    the explore episodes, spread over all four phases, reached place in 0-5: place was
+    never explored (0.0 success up to 30k)."""
+    def choose(*state):
+        return greedy(*state) if value(*state) > 0 else explore(*state)
+    return choose
 
 
 def greedy_chooser(phases, data, sources, gamma, fallback, pessimism=0.0, report=False):
@@ -193,7 +207,8 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
 
 def mono_chooser(mono, data, gamma):
     """The baseline's greedy policy: value iteration on its exact model; where it has no
-    action, the exploration Q's argmax (counted).  Returns (choose, fallback counter)."""
+    action, the exploration Q's argmax (counted).  Returns (choose, fallback counter,
+    the model's values)."""
     import catmdp
 
     est = mono.estimate(data)
@@ -209,11 +224,11 @@ def mono_chooser(mono, data, gamma):
             return int(table[s])
         nfb[0] += 1
         return int(np.argmax(Q[s])) if s < len(Q) else 0
-    return choose, nfb
+    return choose, nfb, np.asarray(res.values, float)
 
 
 def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
-    choose, nfb = mono_chooser(mono, data, gamma)
+    choose, nfb, _ = mono_chooser(mono, data, gamma)
     wins, steps, why = 0, 0, {}
     for j in range(n_eps):
         _, ok, st, r = run_mono_episode(env, mono, choose, [seed, 1_000_000 + j], horizon, record=False)

@@ -275,6 +275,14 @@ def test_exploit_episodes_run_the_evaluated_policy(tmp_path, monkeypatch):
     assert len(calls) - 2 == n_eps // 2  # every second training episode, plus the evaluation
 
 
+def test_exploit_episodes_explore_where_the_greedy_model_knows_no_path():
+    from robosuite_bridge.study import frontier
+
+    V = {(0, 1): 2.5, (0, 2): 0.0, (1, 3): -0.6}
+    choose = frontier(lambda i, c: 100 + c, lambda i, c: V[(i, c)], lambda i, c: -1)
+    assert [choose(0, 1), choose(0, 2), choose(1, 3)] == [101, -1, -1]  # V <= 0: the explorer acts
+
+
 def test_yaw_servo_turns_the_short_way_modulo_pi():
     from robosuite_bridge.tasks import TASKS, yaw_servo
 
