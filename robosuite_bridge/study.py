@@ -398,7 +398,8 @@ def main(argv=None) -> int:
     ap.add_argument("--exploit-every", type=int, default=2,
                     help="every N-th training episode runs the evaluated greedy policy (0: never)")
     ap.add_argument("--summary", action="store_true",
-                    help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md)")
+                    help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md) "
+                         "and write OUT/curves.csv and the figures")
     a = ap.parse_args(argv)
     tasks = [t for t in a.tasks.split(",") if t]
     methods = [m for m in a.methods.split(",") if m]
@@ -408,9 +409,11 @@ def main(argv=None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.summary:
-        text = summary_markdown(summary([r for r in collect(out) if r["task"] in tasks and r["method"] in methods]))
+        rows = [r for r in collect(out) if r["task"] in tasks and r["method"] in methods]
+        text = summary_markdown(summary(rows))
         atomic_write_bytes(out / "summary.md", (text + "\n").encode())
         print(text)
+        _outputs(out, rows, tasks)
         return 0
     for t in tasks:
         for m in methods:
@@ -428,7 +431,10 @@ def main(argv=None) -> int:
                     print(f"[{t}/{m}/seed {s}] reusing {len(lift)} Lift samples from {src}")
                 run(t, m, s, a.steps, out, a.eval_every, a.eval_episodes, a.gamma, a.epsilon, lift,
                     report=not a.no_report, exploit_every=a.exploit_every)
-    rows = collect(out)
+    _outputs(out, collect(out), tasks)
+    return 0
+
+
+def _outputs(out, rows, tasks):
     _write(out / "curves.csv", rows)
     print(json.dumps({"curves": str(out / "curves.csv"), "figures": plot(out, rows, tasks)}))
-    return 0
