@@ -96,17 +96,16 @@ def reach_prior(r: ReachDiscretizer):
     the cell's centre (speed ``nominal_speed`` x the command's size), distance reward plus
     the task reward on entering the goal cell."""
     centers = r.grid.center(np.arange(r.n_cells))[:, :3]
-    cells2, rew = [], []
-    for a in range(r.n_actions):
-        nxt = centers + r.nominal_gain * r.moves[a]
-        x = nxt
-        if r.speed_edges:
-            x = np.hstack([nxt, np.full((len(nxt), 1), r.nominal_speed * float(np.abs(r.moves[a]).max()))])
-        c2 = r.grid.cells(x)
-        cells2.append(c2)
-        rew.append(np.linalg.norm(centers, axis=1) - np.linalg.norm(nxt, axis=1)
-                   + r.task_reward * (c2 == r.goal_cell))
-    return ("nominal", np.stack(cells2, 1), np.stack(rew, 1))
+    moves = np.asarray(r.moves, dtype=np.float64)
+    nxt = centers[:, None, :] + r.nominal_gain * moves[None, :, :]  # (cell, action, xyz)
+    x = nxt.reshape(-1, 3)
+    if r.speed_edges:
+        speed = np.broadcast_to(r.nominal_speed * np.abs(moves).max(axis=1), nxt.shape[:2]).reshape(-1, 1)
+        x = np.hstack([x, speed])
+    c2 = r.grid.cells(x).reshape(nxt.shape[:2])
+    rew = (np.linalg.norm(centers, axis=1)[:, None] - np.linalg.norm(nxt, axis=2)
+           + r.task_reward * (c2 == r.goal_cell))
+    return ("nominal", c2, rew)
 
 
 class Explorer:

@@ -127,7 +127,8 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
             rng = np.random.default_rng([seed, k])
             exploit = exploit_every > 0 and k % exploit_every == exploit_every - 1
             if mono is not None:
-                Q = mono.q_explore(mono.estimate(data), gamma)
+                est = mono.estimate(data)
+                Q = mono.q_explore(est, gamma)
                 nA = mono.n_actions
 
                 def explore(s, Q=Q, rng=rng, nA=nA):
@@ -137,7 +138,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                     return int(rng.choice(np.flatnonzero(q >= q.max() - 1e-12)))
                 choose = explore
                 if exploit:
-                    greedy, _, V = mono_chooser(mono, data, gamma)
+                    greedy, _, V = mono_chooser(est, Q, gamma)
                     choose = frontier(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
@@ -205,18 +206,17 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
             "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
 
 
-def mono_chooser(mono, data, gamma):
-    """The baseline's greedy policy: value iteration on its exact model; where it has no
-    action, the exploration Q's argmax (counted).  Returns (choose, fallback counter,
-    the model's values)."""
+def mono_chooser(est, Q, gamma):
+    """The baseline's greedy policy: value iteration on its exact model (``est``, from
+    ``Monolithic.estimate``); where it has no action, the exploration Q's argmax (``Q``,
+    ``Monolithic.q_explore``; counted).  Returns (choose, fallback counter, the model's
+    values)."""
     import catmdp
 
-    est = mono.estimate(data)
     M = est.to_mdp()
     res = catmdp.value_iteration(M.to_float(), gamma, tol=1e-8)
     policy = np.asarray(res.policy, np.int64)
     table = np.where(policy >= 0, est.pairs[np.maximum(policy, 0), 1], -1) if len(est.pairs) else policy
-    Q = mono.q_explore(est, gamma)
     nfb = [0]
 
     def choose(s):
@@ -228,7 +228,8 @@ def mono_chooser(mono, data, gamma):
 
 
 def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
-    choose, nfb, _ = mono_chooser(mono, data, gamma)
+    est = mono.estimate(data)
+    choose, nfb, _ = mono_chooser(est, mono.q_explore(est, gamma), gamma)
     wins, steps, why = 0, 0, {}
     for j in range(n_eps):
         _, ok, st, r = run_mono_episode(env, mono, choose, [seed, 1_000_000 + j], horizon, record=False)
