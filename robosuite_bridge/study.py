@@ -139,14 +139,15 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 choose = explore
                 if exploit:
                     greedy, _, V = mono_chooser(est, Q, gamma)
-                    choose = frontier(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
+                    choose = (frontier(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
+                              if TASKS[task].frontier else greedy)
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
                 act = lambda i, c, x=ex, r=rng: x.act(i, c, r)  # noqa: E731
                 if exploit:
                     greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, TASKS[task].eval_pessimism)
-                    act = frontier(greedy, lambda i, c, p=pol: p.values[i][c], act)
+                    act = frontier(greedy, lambda i, c, p=pol: p.values[i][c], act) if TASKS[task].frontier else greedy
                 ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)

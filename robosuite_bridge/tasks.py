@@ -64,6 +64,9 @@ class TaskSpec:
     (seed 0, 20k samples) 0.00 -> 0.70; Nut (seed 0 at 15k / 30k, seed 1 at 30k samples)
     0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75; Stack (seed 1 at 25k samples, with exploit
     episodes) 0.65 -> 0.90 (before exploit episodes, seed 0 at 20k: 0.80 -> 0.70)."""
+    frontier: bool = True
+    """Exploit episodes follow the greedy policy only where its model values the state above
+    0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere."""
     servo_yaw: bool = False
     """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
