@@ -393,19 +393,18 @@ class PlaceDiscretizer(_Phase):
         """Exploration prior for unsampled pairs (the object moves with the hand: the offset
         moves by ``nominal_gain`` x command from the cell centre, distance reward; ``open``
         see ``release_box``), as ``loop.Explorer``'s reach prior."""
-        n = self.grid.n_cells
+        n, nA = self.grid.n_cells, self.n_actions
         c = self.grid.center(np.arange(n))
-        c2 = np.full((n + 1, self.n_actions), self.done_cell, np.int64)
-        rew = np.zeros((n + 1, self.n_actions))
-        for a, m in enumerate(self.moves):
-            x = c.copy()
-            x[:, :3] += self.nominal_gain * m[:3]
-            c2[:n, a] = self.grid.cells(x)
-            rew[:n, a] = np.linalg.norm(c[:, :3], axis=1) - np.linalg.norm(x[:, :3], axis=1)
-            if not np.any(m[:3]):
-                near = (np.abs(c[:, :2]).max(axis=1) < self.release_box[0]) & (np.abs(c[:, 2]) < self.release_box[1])
-                c2[:n, a] = np.where(near, self.done_cell, np.arange(n))
-                rew[:n, a] = np.where(near, self.task_reward, -0.5)
+        x = np.repeat(c[:, None, :], nA, axis=1)  # (cell, action, axis)
+        x[:, :, :3] += self.nominal_gain * self.moves[None, :, :3]
+        c2 = np.full((n + 1, nA), self.done_cell, np.int64)
+        rew = np.zeros((n + 1, nA))
+        c2[:n] = self.grid.cells(x.reshape(n * nA, -1)).reshape(n, nA)
+        rew[:n] = np.linalg.norm(c[:, None, :3], axis=2) - np.linalg.norm(x[:, :, :3], axis=2)
+        near = (np.abs(c[:, :2]).max(axis=1) < self.release_box[0]) & (np.abs(c[:, 2]) < self.release_box[1])
+        still = ~np.any(self.moves[:, :3], axis=1)  # ``open``
+        c2[:n, still] = np.where(near, self.done_cell, np.arange(n))[:, None]
+        rew[:n, still] = np.where(near, self.task_reward, -0.5)[:, None]
         return ("nominal", c2, rew)
 
 
