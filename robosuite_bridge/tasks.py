@@ -62,11 +62,13 @@ class TaskSpec:
     shaping rewards summed positive (traced on Can and Nut).  Tuned with 20 episodes on
     placements [7, 2e6 + j], disjoint from the evaluation placements, c = 0 -> 1.0: Can
     (seed 0, 20k samples) 0.00 -> 0.70; Nut (seed 0 at 15k / 30k, seed 1 at 30k samples)
-    0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75; Stack (seed 1 at 25k samples, with exploit
-    episodes) 0.65 -> 0.90 (before exploit episodes, seed 0 at 20k: 0.80 -> 0.70)."""
+    0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75.  Stack: 0 (see ``frontier``)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
-    0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere."""
+    0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
+    Stack: off, with c = 0.  Its 2 x 2 runs (5 seeds, 30k steps; success at 30k over the 50
+    evaluation / 100 held-out [7, 2e6 + j] episodes): c = 0 without the frontier 0.98 / 0.92,
+    with it 0.94 / 0.84; c = 1 without 0.92 / 0.87, with 0.68 / 0.71 (see docs)."""
     servo_yaw: bool = False
     """Nut: robosuite's OSC_POSE controller, and while the gripper is commanded open the hand's
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
@@ -76,7 +78,7 @@ class TaskSpec:
 
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
-    "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045),
+    "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045, eval_pessimism=0.0, frontier=False),
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, servo_yaw=True),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
 }

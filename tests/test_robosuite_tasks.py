@@ -279,6 +279,21 @@ def test_exploit_episodes_run_the_evaluated_policy(tmp_path, monkeypatch):
     assert len(calls) - 2 == n_eps // 2  # every second training episode, plus the evaluation
 
 
+@pytest.mark.parametrize("on", [False, True])
+def test_the_frontier_rule_is_the_tasks_choice(tmp_path, monkeypatch, on):
+    from dataclasses import replace
+
+    from robosuite_bridge import study
+
+    calls = []
+    real = study.frontier
+    monkeypatch.setattr(study, "frontier", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setitem(study.TASKS, "stack", replace(study.TASKS["stack"], frontier=on))
+    study.run("stack", "compositional", 0, 300, tmp_path, 300, 1, exploit_every=2, env=FakeStack(), log=lambda *_: None)
+    n_eps = len(list((tmp_path / "stack" / "compositional" / "seed_0" / "episodes").glob("*.npz")))
+    assert n_eps >= 2 and len(calls) == (n_eps // 2 if on else 0)
+
+
 def test_exploit_episodes_explore_where_the_greedy_model_knows_no_path():
     from robosuite_bridge.study import frontier
 
@@ -295,7 +310,9 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
     assert yaw_servo(3.0, -3.0) == pytest.approx((2 * np.pi - 6.0) / 0.5)  # across the +-pi seam
     assert yaw_servo(0.0, 1.2) == 1.0 and yaw_servo(0.0, -1.2) == -1.0
     assert [t for t, spec in TASKS.items() if spec.servo_yaw] == ["nut"]
-    assert {spec.eval_pessimism for spec in TASKS.values()} == {1.0}
+    # the measured per-task choices (docs/robosuite_study.md, fixes 13-15)
+    assert {t: (spec.eval_pessimism, spec.frontier) for t, spec in TASKS.items()} == {
+        "lift": (1.0, True), "stack": (0.0, False), "nut": (1.0, True), "can": (1.0, True)}
 
 
 def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
