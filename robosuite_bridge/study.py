@@ -24,6 +24,7 @@ import csv
 import io
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from .tasks import (
     PhaseExplorer,
     TaskEnv,
     TaskSamples,
+    TaskSpec,
     build_task_models,
     phases_for,
     run_mono_episode,
@@ -53,6 +55,9 @@ ANCHOR_RUNS = {
             "recycle": "CompPickPlaceCan-v1-recycle"},
 }
 LEGACY_LIFT = "/tmp/robosuite_lift_hold/seed_0/samples"
+HELDOUT = (7, 2_000_000)
+"""Held-out placements ``[7, 2_000_000 + j]``: disjoint from every seed's evaluation
+placements ``[seed, 1_000_000 + j]`` (the tuning placements of docs/robosuite_study.md)."""
 
 
 def load_lift_samples(path) -> TaskSamples:
@@ -81,11 +86,13 @@ def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict,
 
 def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: int, eval_episodes: int,
         gamma: float = 0.95, epsilon: float = 0.1, lift: TaskSamples | None = None, report=True,
-        log=print, env=None, exploit_every: int = 2) -> list[dict]:
+        log=print, env=None, exploit_every: int = 2, spec: TaskSpec | None = None) -> list[dict]:
     """Train ``steps`` simulator steps, evaluating every ``eval_every``.  Every
     ``exploit_every``-th training episode runs the greedy policy that is evaluated (the
     composite optimum of the current exact models) instead of the explorer: its samples
-    correct the rarely sampled pairs that policy relies on (0: explore only)."""
+    correct the rarely sampled pairs that policy relies on (0: explore only).  ``spec``
+    (default ``TASKS[task]``) gives the pessimism and the frontier rule (ablations)."""
+    spec = spec or TASKS[task]
     phases = phases_for(task)
     sources, frozen = sources_for(method, task, lift)
     own_env = env is None
@@ -115,7 +122,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 final = not targets
                 r = (evaluate_mono(env, mono, data, seed, eval_episodes, horizon, gamma) if mono is not None else
                      evaluate(env, phases, data, sources, seed, eval_episodes, gamma, report=report and final,
-                              log=log, pessimism=TASKS[task].eval_pessimism))
+                              log=log, pessimism=spec.eval_pessimism))
                 r.update(task=task, method=method, seed=seed, train_steps=n, sampled_steps=sampled,
                          episodes=len(eps), wall_s=round(time.time() - t0, 1))
                 rows.append(r)
@@ -140,14 +147,14 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 if exploit:
                     greedy, _, V = mono_chooser(est, Q, gamma)
                     choose = (frontier(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
-                              if TASKS[task].frontier else greedy)
+                              if spec.frontier else greedy)
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
                 act = lambda i, c, x=ex, r=rng: x.act(i, c, r)  # noqa: E731
                 if exploit:
-                    greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, TASKS[task].eval_pessimism)
-                    act = frontier(greedy, lambda i, c, p=pol: p.values[i][c], act) if TASKS[task].frontier else greedy
+                    greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, spec.eval_pessimism)
+                    act = frontier(greedy, lambda i, c, p=pol: p.values[i][c], act) if spec.frontier else greedy
                 ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
@@ -190,7 +197,11 @@ def greedy_chooser(phases, data, sources, gamma, fallback, pessimism=0.0, report
     return choose, (pol, nfb)
 
 
-def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism=0.0):
+def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism=0.0,
+             placements=None):
+    """Success of the greedy policy over ``n_eps`` episodes on placements
+    ``[placements[0], placements[1] + j]`` (default ``(seed, 1_000_000)``: the curves' own)."""
+    p0, p1 = placements or (seed, 1_000_000)
     fb = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
     choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, fb, pessimism, report)
     if report:
@@ -198,7 +209,7 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
         log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
     wins, steps, why = 0, 0, {}
     for j in range(n_eps):
-        _, ok, st, r = run_task_episode(env, phases, choose, [seed, 1_000_000 + j], record=False)
+        _, ok, st, r = run_task_episode(env, phases, choose, [p0, p1 + j], record=False)
         wins += ok
         steps += st
         why[r] = why.get(r, 0) + 1
@@ -239,6 +250,32 @@ def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
         why[r] = why.get(r, 0) + 1
     return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
             "fallback_steps": nfb[0], "forward_moving": "", "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
+
+
+def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
+            log=print, env_for=TaskEnv) -> list[dict]:
+    """Run the final model of each finished compositional run ``OUT/<task>/compositional/
+    seed_K`` (its ``samples.npz``) on ``n_eps`` ``HELDOUT`` placements; rows also written
+    to ``OUT/<task>/compositional/heldout.csv``."""
+    spec = spec or TASKS[task]
+    phases = phases_for(task)
+    base = Path(out) / task / "compositional"
+    rows = []
+    for seed in seeds:
+        path = base / f"seed_{seed}" / "samples.npz"
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
+        data = TaskSamples.load(path)
+        env = env_for(task, seed)
+        try:
+            r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.eval_pessimism, placements=HELDOUT)
+        finally:
+            env.close()
+        r.update(task=task, method="compositional", seed=seed, train_steps=len(data), sampled_steps=len(data))
+        log(f"[{task}/heldout/seed {seed}] {len(data)} samples: success {r['success_rate']:.2f} {r['outcomes']}")
+        rows.append(r)
+    _write(base / "heldout.csv", rows)
+    return rows
 
 
 def resume(root) -> tuple[list[TaskSamples], list[dict]]:
@@ -399,6 +436,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-report", action="store_true")
     ap.add_argument("--exploit-every", type=int, default=2,
                     help="every N-th training episode runs the evaluated greedy policy (0: never)")
+    ap.add_argument("--pessimism", type=float, default=None,
+                    help="override the tasks' evaluation pessimism c (TaskSpec.eval_pessimism; ablations)")
+    ap.add_argument("--frontier", choices=("on", "off"), default=None,
+                    help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
+    ap.add_argument("--heldout", type=int, default=0, metavar="N",
+                    help="run nothing else: each finished compositional run's final model on N held-out placements")
     ap.add_argument("--summary", action="store_true",
                     help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md) "
                          "and write OUT/curves.csv and the figures")
@@ -410,6 +453,15 @@ def main(argv=None) -> int:
             raise SystemExit(f"unknown task {t}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    over = {k: v for k, v in (("eval_pessimism", a.pessimism),
+                              ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
+    specs = {t: replace(TASKS[t], **over) for t in tasks}
+    if a.heldout:
+        for t in tasks:
+            rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t])
+            wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
+            print(f"{t}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
+        return 0
     if a.summary:
         rows = [r for r in collect(out) if r["task"] in tasks and r["method"] in methods]
         text = summary_markdown(summary(rows))
@@ -432,7 +484,7 @@ def main(argv=None) -> int:
                     lift = load_lift_samples(src)
                     print(f"[{t}/{m}/seed {s}] reusing {len(lift)} Lift samples from {src}")
                 run(t, m, s, a.steps, out, a.eval_every, a.eval_episodes, a.gamma, a.epsilon, lift,
-                    report=not a.no_report, exploit_every=a.exploit_every)
+                    report=not a.no_report, exploit_every=a.exploit_every, spec=specs[t])
     _outputs(out, collect(out), tasks)
     return 0
 

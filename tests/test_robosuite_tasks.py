@@ -3,6 +3,8 @@ samples and a point-mass fake environment: no simulator (passes without robosuit
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 
@@ -403,3 +405,35 @@ def test_can_bins_and_nominal_priors():
     assert rew[at_goal, 12] == 10.0 and c2[at_goal, 12] == P.done_cell  # open at the goal: done (absorbing)
     assert P.terminal_cells() == (P.done_cell,) and P.done_cell == P.n_cells - 1
     assert rew[0, 12] == -0.5
+
+
+def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monkeypatch):
+    from robosuite_bridge import study
+
+    quiet = dict(env=FakeStack(), log=lambda *_: None)
+    for seed in (0, 1):
+        study.run("stack", "compositional", seed, 200, tmp_path, 200, 1, **quiet)
+    seeds = []
+    real = study.run_task_episode
+    monkeypatch.setattr(study, "run_task_episode", lambda env, ph, ch, s, **k: seeds.append(list(s)) or real(env, ph, ch, s, **k))
+    rows = study.heldout(tmp_path, "stack", [0, 1], 3, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
+    assert seeds == [[7, 2_000_000 + j] for j in range(3)] * 2  # disjoint from [seed, 1_000_000 + j]
+    assert [(r["seed"], r["eval_episodes"]) for r in rows] == [(0, 3), (1, 3)]
+    saved = list(csv.DictReader(open(tmp_path / "stack" / "compositional" / "heldout.csv")))
+    assert [float(r["success_rate"]) for r in saved] == [r["success_rate"] for r in rows]
+    with pytest.raises(FileNotFoundError, match="seed 2"):
+        study.heldout(tmp_path, "stack", [2], 3, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
+
+
+def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypatch):
+    from robosuite_bridge import study
+
+    got = []
+    monkeypatch.setattr(study, "run", lambda t, m, s, *a, spec=None, **k: got.append((t, spec)))
+    monkeypatch.setattr(study, "_outputs", lambda *a: None)
+    study.main(["--tasks", "stack,nut", "--methods", "compositional", "--out", str(tmp_path),
+                "--pessimism", "0.5", "--frontier", "on"])
+    assert [(t, s.eval_pessimism, s.frontier) for t, s in got] == [("stack", 0.5, True), ("nut", 0.5, True)]
+    got.clear()
+    study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path)])
+    assert got == [("stack", study.TASKS["stack"])]
