@@ -253,10 +253,10 @@ def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
 
 
 def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
-            log=print, env_for=TaskEnv) -> list[dict]:
+            log=print, env_for=TaskEnv, placements=HELDOUT) -> list[dict]:
     """Run the final model of each finished compositional run ``OUT/<task>/compositional/
-    seed_K`` (its ``samples.npz``) on ``n_eps`` ``HELDOUT`` placements; rows also written
-    to ``OUT/<task>/compositional/heldout.csv``."""
+    seed_K`` (its ``samples.npz``) on ``n_eps`` placements ``[placements[0], placements[1]
+    + j]`` (default ``HELDOUT``); rows also written to ``OUT/<task>/compositional/heldout.csv``."""
     spec = spec or TASKS[task]
     phases = phases_for(task)
     base = Path(out) / task / "compositional"
@@ -268,7 +268,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         data = TaskSamples.load(path)
         env = env_for(task, seed)
         try:
-            r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.eval_pessimism, placements=HELDOUT)
+            r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.eval_pessimism, placements=placements)
         finally:
             env.close()
         r.update(task=task, method="compositional", seed=seed, train_steps=len(data), sampled_steps=len(data))
@@ -442,6 +442,9 @@ def main(argv=None) -> int:
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
     ap.add_argument("--heldout", type=int, default=0, metavar="N",
                     help="run nothing else: each finished compositional run's final model on N held-out placements")
+    ap.add_argument("--placements", default=None, metavar="S,B",
+                    help="with --heldout: placements [S, B + j] instead of the held-out [7, 2000000 + j] "
+                         "(e.g. another seed's evaluation placements S,1000000)")
     ap.add_argument("--summary", action="store_true",
                     help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md) "
                          "and write OUT/curves.csv and the figures")
@@ -458,7 +461,8 @@ def main(argv=None) -> int:
     specs = {t: replace(TASKS[t], **over) for t in tasks}
     if a.heldout:
         for t in tasks:
-            rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t])
+            at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
+            rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t], placements=at)
             wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
             print(f"{t}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0

@@ -421,6 +421,9 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     assert [(r["seed"], r["eval_episodes"]) for r in rows] == [(0, 3), (1, 3)]
     saved = list(csv.DictReader(open(tmp_path / "stack" / "compositional" / "heldout.csv")))
     assert [float(r["success_rate"]) for r in saved] == [r["success_rate"] for r in rows]
+    seeds.clear()
+    study.heldout(tmp_path, "stack", [1], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, placements=(0, 1_000_000))
+    assert seeds == [[0, 1_000_000], [0, 1_000_001]]  # seed 1's model on seed 0's evaluation placements
     with pytest.raises(FileNotFoundError, match="seed 2"):
         study.heldout(tmp_path, "stack", [2], 3, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
 
