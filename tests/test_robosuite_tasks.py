@@ -219,6 +219,17 @@ def test_monolithic_baseline_is_one_product_mdp(stack_data):
     assert set(np.unique(st)) <= {0, 1, 2}
 
 
+def test_baseline_stage_counts_crossed_only_while_the_can_is_raised():
+    mono = Monolithic(phases_for("can"))
+    F = np.zeros((3, N_TASK_FEAT))
+    F[:, 8] = 0.80  # the table column: Can's bin floor; raised = grasp point above 1.00 m
+    F[:, 0:3] = [0.1, 0.10, 1.10]  # the hand past the centre line (crossed: y > 0.03)
+    F[0, 3:6] = [0.0, -0.25, 0.82]  # the can left on the floor: the empty hand crossed
+    F[1, 3:6] = F[1, 0:3]  # carried across
+    F[2, 0:3] = F[2, 3:6] = [0.1, -0.20, 1.10]  # raised, not yet across
+    assert mono.stage(F).tolist() == [0, 3, 2]
+
+
 def test_study_run_on_fake_env_writes_curves(tmp_path):
     from robosuite_bridge import study
 
