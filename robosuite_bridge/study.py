@@ -93,6 +93,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     correct the rarely sampled pairs that policy relies on (0: explore only).  ``spec``
     (default ``TASKS[task]``) gives the pessimism and the frontier rule (ablations)."""
     spec = spec or TASKS[task]
+    exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
     phases = phases_for(task)
     sources, frozen = sources_for(method, task, lift)
     own_env = env is None
@@ -146,15 +147,14 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 choose = explore
                 if exploit:
                     greedy, _, V = mono_chooser(est, Q, gamma)
-                    choose = (frontier(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
-                              if spec.frontier else greedy)
+                    choose = exploit_policy(greedy, lambda s, V=V: V[s] if s < len(V) else 0.0, explore)
                 ep, _, st, _ = run_mono_episode(env, mono, choose, [seed, k], horizon, episode=k)
             else:
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
                 act = lambda i, c, x=ex, r=rng: x.act(i, c, r)  # noqa: E731
                 if exploit:
                     greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, spec.eval_pessimism)
-                    act = frontier(greedy, lambda i, c, p=pol: p.values[i][c], act) if spec.frontier else greedy
+                    act = exploit_policy(greedy, lambda i, c, p=pol: p.values[i][c], act)
                 ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
@@ -460,8 +460,8 @@ def main(argv=None) -> int:
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
     specs = {t: replace(TASKS[t], **over) for t in tasks}
     if a.heldout:
+        at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
         for t in tasks:
-            at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
             rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t], placements=at)
             wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
             print(f"{t}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")

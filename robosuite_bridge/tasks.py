@@ -775,17 +775,21 @@ class Monolithic:
     def stage(self, F):
         """The furthest interface that holds: stage i + 1 where phase i's goal does (reach's
         goal stops holding once a grasped object slips in the hand; raised still counts).
-        An interface after raised counts only while raised holds: Can's crossed is a hand
-        position, which the empty hand reaches too (as built without this, the Can baseline
-        reached "crossed" with the can not raised in 141 of the 211 training episodes of the
-        last halves of its two 40k-step runs: a potential of 30 for an empty hand)."""
+        From raised on, an interface counts only while the earlier ones hold too (the object
+        is carried): Can's crossed is a hand position, which the empty hand reaches too (as
+        built without this, the Can baseline reached "crossed" with the can not raised in 141
+        of the 211 training episodes of the last halves of its two 40k-step runs: a potential
+        of 30 for an empty hand)."""
         F = np.atleast_2d(F)
         st = np.zeros(len(F), dtype=np.int64)
         no = np.zeros(len(F), bool)
-        raised = self.phases[1].goal(F, no) if len(self.phases) > 2 else no
+        carried = np.ones(len(F), bool)
         for i, p in enumerate(self.phases[:-1]):
             g = p.goal(F, no)
-            st[g & raised if i > 1 else g] = i + 1
+            if i > 0:
+                carried &= g
+                g = carried
+            st[g] = i + 1
         return st
 
     def split(self, a):
