@@ -439,6 +439,42 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
         study.heldout(tmp_path, "stack", [2], 3, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
 
 
+def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
+    from robosuite_bridge.diagnose import release_offsets, release_table
+
+    phases = phases_for("stack")
+    OPEN = phases[2].n_actions - 1
+    g = np.array([0.05, -0.05, TABLE + 0.065])
+    rows = [  # (episode, phase, action, object - goal offset, success after the step)
+        (0, 2, 0, [0.02, 0.0, 0.0], False), (0, 2, OPEN, [0.004, 0.0, 0.0], False),
+        (0, 2, OPEN, [0.04, 0.0, 0.0], True),
+        (1, 1, OPEN, [0.3, 0.0, 0.0], False), (1, 2, OPEN, [0.0, 0.012, 0.02], False),
+        (2, 2, 3, [0.0, 0.0, 0.0], True)]  # no open: not counted
+    F = np.array([fv(g + o, g + o) for _, _, _, o, _ in rows])
+    d = TaskSamples(F, F, np.array([r[1] for r in rows], np.int8), np.array([r[2] for r in rows], np.int16),
+                    np.array([r[4] for r in rows]), np.array([r[0] for r in rows], np.int64))
+    off, ok = release_offsets(d, phases)
+    assert np.allclose(off, [[0.004, 0, 0], [0, 0.012, 0.02]]) and ok.tolist() == [True, False]
+    table = release_table(off, ok)
+    assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
+
+
+def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path):
+    from robosuite_bridge import study
+    from robosuite_bridge.diagnose import trace_failures
+
+    study.run("stack", "compositional", 0, 200, tmp_path, 200, 1, env=FakeStack(), log=lambda *_: None)
+    data = TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz")
+    phases = phases_for("stack")
+    rows = trace_failures(FakeStack(), phases, data, 0, 3, (0, 1_000_000), last=4)
+    ev = study.evaluate(FakeStack(), phases, data, {}, 0, 3, 0.95)
+    assert sum(r["success"] for r in rows) == round(ev["success_rate"] * 3)  # the evaluated policy
+    for r in rows:
+        assert (r["trace"] == []) == r["success"]
+        assert len(r["trace"]) <= 4 and all(" n=" in line and "V=" in line for line in r["trace"])
+    assert any(not r["success"] for r in rows), "the 200-step model should fail somewhere (else nothing is traced)"
+
+
 def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypatch):
     from robosuite_bridge import study
 

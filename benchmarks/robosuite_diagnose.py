@@ -1,0 +1,69 @@
+"""Diagnostics of finished ``robosuite_study.py`` runs (docs/robosuite_study.md).
+
+    # the last phase's release offset against success, over the samples of every seed
+    python benchmarks/robosuite_diagnose.py release --out DIR --task nut --seeds 5
+    # the final model's failing evaluation episodes, the last steps of one phase
+    /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py trace --out DIR --task can \
+        --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20]
+
+``release`` reads samples only (no simulator); ``trace`` runs robosuite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from robosuite_bridge.diagnose import release_offsets, release_table, trace_failures  # noqa: E402
+from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("what", choices=("release", "trace"))
+    ap.add_argument("--out", required=True, help="a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
+    ap.add_argument("--task", default="nut", choices=sorted(TASKS))
+    ap.add_argument("--seeds", type=int, default=5, help="release: seeds seed0 .. seed0 + seeds - 1")
+    ap.add_argument("--seed0", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
+    ap.add_argument("--phase", type=int, default=-1, help="trace: the phase index to print (-1: the last)")
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--placements", default=None, metavar="S,B", help="trace: [S, B + j] (default: the seed's own, S=seed, B=1000000)")
+    ap.add_argument("--last", type=int, default=20)
+    a = ap.parse_args(argv)
+    phases = phases_for(a.task)
+    runs = Path(a.out) / a.task / "compositional"
+    if a.what == "release":
+        parts = [release_offsets(TaskSamples.load(runs / f"seed_{s}" / "samples.npz"), phases)
+                 for s in range(a.seed0, a.seed0 + a.seeds)]
+        off, ok = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+        print(f"{a.task}: {len(ok)} episodes with an open in the last phase, {int(ok.sum())} successful")
+        for r in release_table(off, ok):
+            print(f"  r [{r['r_lo']:g}, {r['r_hi']:g}) dz [{r['dz_lo']:g}, {r['dz_hi']:g}): "
+                  f"n={r['n']:4d} success {r['success']:.2f}")
+        return 0
+    from robosuite_bridge.tasks import TaskEnv
+
+    data = TaskSamples.load(runs / f"seed_{a.seed}" / "samples.npz")
+    at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (a.seed, 1_000_000)
+    env = TaskEnv(a.task, a.seed)
+    try:
+        rows = trace_failures(env, phases, data, a.phase % len(phases), a.episodes, at,
+                              pessimism=TASKS[a.task].eval_pessimism, last=a.last)
+    finally:
+        env.close()
+    for r in rows:
+        print(f"episode {r['episode']}: {r['reason']} after {r['steps']} steps")
+        for line in r["trace"]:
+            print("  " + line)
+    print(f"{sum(r['success'] for r in rows)}/{len(rows)} successful")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

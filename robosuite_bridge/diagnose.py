@@ -1,0 +1,74 @@
+"""Diagnostics of finished study runs (docs/robosuite_study.md, "Where the discretization
+falls short"): where the last phase released the object against the episode's success,
+and traces of the final model's failing evaluation episodes.  Read-only on the runs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .study import greedy_chooser
+from .tasks import PhaseExplorer, TaskSamples, phase_estimate, run_task_episode
+
+__all__ = ["release_offsets", "release_table", "trace_failures"]
+
+
+def release_offsets(data: TaskSamples, phases) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode whose last (place) phase commanded ``open``: the object - goal offset
+    (dx, dy, dz) before its first ``open``, and whether the episode succeeded."""
+    P = phases[-1]
+    still = np.flatnonzero(~np.any(P.moves[:, :3], axis=1))  # ``open``: no hand motion
+    m = (data.phase == len(phases) - 1) & np.isin(data.action, still)
+    first_ep, first = np.unique(data.episode[m], return_index=True)
+    eps, inv = np.unique(data.episode, return_inverse=True)
+    won = np.bincount(inv.ravel(), weights=data.success, minlength=len(eps)) > 0
+    return P.offset(data.F[np.flatnonzero(m)[first]]), won[np.searchsorted(eps, first_ep)]
+
+
+def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.05, np.inf),
+                  dz=(-np.inf, 0.01, 0.03, np.inf)) -> list[dict]:
+    """Success by the release's xy radius ||(dx, dy)|| and height dz (bins [lo, hi)); only
+    non-empty bins."""
+    off = np.atleast_2d(offsets)
+    r = np.digitize(np.hypot(off[:, 0], off[:, 1]), radii) - 1
+    z = np.digitize(off[:, 2], dz) - 1
+    key = r * (len(dz) - 1) + z
+    size = (len(radii) - 1) * (len(dz) - 1)
+    n = np.bincount(key, minlength=size)
+    won = np.bincount(key, weights=np.asarray(success, float), minlength=size)
+    return [{"r_lo": radii[k // (len(dz) - 1)], "r_hi": radii[k // (len(dz) - 1) + 1],
+             "dz_lo": dz[k % (len(dz) - 1)], "dz_hi": dz[k % (len(dz) - 1) + 1],
+             "n": int(n[k]), "success": won[k] / n[k]} for k in np.flatnonzero(n)]
+
+
+def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,
+                   pessimism: float = 0.0, last: int = 20) -> list[dict]:
+    """Run the evaluated policy (``study.evaluate``'s) on ``n_eps`` placements ``[p0, p1 +
+    j]``; for each episode the outcome, and for the failures the last ``last`` steps of
+    ``phase``: offsets, finger width and command, cell, action, that pair's sample count
+    ``n``, the fraction of its samples that stayed in the cell, and the model's value."""
+    P = phases[phase]
+    est = phase_estimate(data, phase, P)
+    stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
+    index = est.pair_index()
+    fb = PhaseExplorer(data, phases, gamma, 0.0)
+    choose, (pol, _) = greedy_chooser(phases, data, {}, gamma, fb, pessimism)
+    steps: list[str] = []
+
+    def logged(i, c):
+        a = choose(i, c)
+        if i == phase:
+            F = env.feature_vector()
+            k = index.get((c, a))
+            steps.append(f"obj-goal {np.round(F[3:6] - F[12:15], 3)} hand-obj {np.round(F[0:3] - F[3:6], 3)} "
+                         f"w {F[6]:.3f} cmd {F[7]:.2f} cell {c} {P.action_name(a)} "
+                         f"n={0 if k is None else est.n[k]} stay={0.0 if k is None else stay[k]:.2f} "
+                         f"V={pol.values[i][c]:.2f}")
+        return a
+
+    out = []
+    for j in range(n_eps):
+        steps.clear()
+        _, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j], record=False)
+        out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st,
+                    "trace": [] if ok else steps[-last:]})
+    return out
