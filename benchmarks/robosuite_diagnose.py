@@ -35,6 +35,9 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--placements", default=None, metavar="S,B", help="trace: [S, B + j] (default: the seed's own, S=seed, B=1000000)")
     ap.add_argument("--last", type=int, default=20)
+    ap.add_argument("--radii", default=None, metavar="R1,R2,...",
+                    help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05)")
+    ap.add_argument("--by-height", choices=("on", "off"), default="on", help="release: split each radius bin by dz")
     a = ap.parse_args(argv)
     phases = phases_for(a.task)
     runs = Path(a.out) / a.task / "compositional"
@@ -43,7 +46,12 @@ def main(argv=None) -> int:
                  for s in range(a.seed0, a.seed0 + a.seeds)]
         off, ok = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         print(f"{a.task}: {len(ok)} episodes with an open in the last phase, {int(ok.sum())} successful")
-        for r in release_table(off, ok):
+        bins = {}
+        if a.radii:
+            bins["radii"] = (0.0, *(float(x) for x in a.radii.split(",")), np.inf)
+        if a.by_height == "off":
+            bins["dz"] = (-np.inf, np.inf)
+        for r in release_table(off, ok, **bins):
             print(f"  r [{r['r_lo']:g}, {r['r_hi']:g}) dz [{r['dz_lo']:g}, {r['dz_hi']:g}): "
                   f"n={r['n']:4d} success {r['success']:.2f}")
         return 0

@@ -475,6 +475,25 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
     assert any(not r["success"] for r in rows), "the 200-step model should fail somewhere (else nothing is traced)"
 
 
+def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, capsys):
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge import study
+    from robosuite_bridge.diagnose import release_offsets
+
+    for seed in (0, 1):
+        study.run("stack", "compositional", seed, 300, tmp_path, 300, 1, env=FakeStack(), log=lambda *_: None)
+    n = sum(len(release_offsets(TaskSamples.load(tmp_path / "stack" / "compositional" / f"seed_{s}" / "samples.npz"),
+                                phases_for("stack"))[1]) for s in (0, 1))
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--by-height", "off",
+                 "--radii", "0.01"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"stack: {n} episodes with an open") and n > 0
+    assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == n
+
+
 def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypatch):
     from robosuite_bridge import study
 
