@@ -412,7 +412,7 @@ class PlaceDiscretizer(_Phase):
 
 WIDE_XY = (-0.30, -0.20, -0.10, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.10, 0.20, 0.30)
 """Place xy edges for Can: the can crosses the centre line ~0.37 m short of its bin quadrant."""
-NUT_XY = tuple(sorted((-0.40, -0.005, 0.005, *WIDE_XY, 0.40)))
+NUT_XY = (-0.40, *WIDE_XY, 0.40)
 """Place xy edges for Nut: the nut is raised ~0.34 m (x) from the round peg; with the
 default +-0.10 edges every place step ran inside one outer bin and ``open`` was tried
 there (measured: 0 successes in 181 episodes, see docs)."""
