@@ -29,14 +29,11 @@ def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015,
     """Success by the release's xy radius ||(dx, dy)|| and height dz (bins [lo, hi)); only
     non-empty bins."""
     off = np.atleast_2d(offsets)
-    r = np.digitize(np.hypot(off[:, 0], off[:, 1]), radii) - 1
-    z = np.digitize(off[:, 2], dz) - 1
-    key = r * (len(dz) - 1) + z
-    size = (len(radii) - 1) * (len(dz) - 1)
-    n = np.bincount(key, minlength=size)
-    won = np.bincount(key, weights=np.asarray(success, float), minlength=size)
-    return [{"r_lo": radii[k // (len(dz) - 1)], "r_hi": radii[k // (len(dz) - 1) + 1],
-             "dz_lo": dz[k % (len(dz) - 1)], "dz_hi": dz[k % (len(dz) - 1) + 1],
+    nz = len(dz) - 1
+    key = (np.digitize(np.hypot(off[:, 0], off[:, 1]), radii) - 1) * nz + np.digitize(off[:, 2], dz) - 1
+    n = np.bincount(key, minlength=(len(radii) - 1) * nz)
+    won = np.bincount(key, weights=np.asarray(success, float), minlength=len(n))
+    return [{"r_lo": radii[k // nz], "r_hi": radii[k // nz + 1], "dz_lo": dz[k % nz], "dz_hi": dz[k % nz + 1],
              "n": int(n[k]), "success": won[k] / n[k]} for k in np.flatnonzero(n)]
 
 
