@@ -41,8 +41,14 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     phases = phases_for(a.task)
     runs = Path(a.out) / a.task / "compositional"
+
+    def samples(seed):
+        path = runs / f"seed_{seed}" / "samples.npz"
+        if not path.exists():
+            raise SystemExit(f"{path}: no finished compositional run of {a.task} seed {seed}")
+        return TaskSamples.load(path)
     if a.what == "release":
-        parts = [release_offsets(TaskSamples.load(runs / f"seed_{s}" / "samples.npz"), phases)
+        parts = [release_offsets(samples(s), phases)
                  for s in range(a.seed0, a.seed0 + a.seeds)]
         off, ok = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         print(f"{a.task}: {len(ok)} episodes with an open in the last phase, {int(ok.sum())} successful")
@@ -57,7 +63,7 @@ def main(argv=None) -> int:
         return 0
     from robosuite_bridge.tasks import TaskEnv
 
-    data = TaskSamples.load(runs / f"seed_{a.seed}" / "samples.npz")
+    data = samples(a.seed)
     at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (a.seed, 1_000_000)
     env = TaskEnv(a.task, a.seed)
     try:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .study import greedy_chooser
-from .tasks import PhaseExplorer, TaskSamples, phase_estimate, run_task_episode
+from .tasks import PhaseExplorer, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
 
 __all__ = ["release_offsets", "release_table", "trace_failures"]
 
@@ -16,6 +16,8 @@ def release_offsets(data: TaskSamples, phases) -> tuple[np.ndarray, np.ndarray]:
     """Per episode whose last (place) phase commanded ``open``: the object - goal offset
     (dx, dy, dz) before its first ``open``, and whether the episode succeeded."""
     P = phases[-1]
+    if not isinstance(P, PlaceDiscretizer):
+        raise ValueError(f"release offsets need a place phase last, not {P.name}")
     still = np.flatnonzero(~np.any(P.moves[:, :3], axis=1))  # ``open``: no hand motion
     m = (data.phase == len(phases) - 1) & np.isin(data.action, still)
     first_ep, first = np.unique(data.episode[m], return_index=True)

@@ -492,6 +492,11 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith(f"stack: {n} episodes with an open") and n > 0
     assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == n
+    with pytest.raises(SystemExit, match="seed_2.*no finished compositional run of stack seed 2"):
+        main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "3"])
+    with pytest.raises(ValueError, match="place phase last, not lift"):
+        release_offsets(TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz"),
+                        phases_for("lift"))
 
 
 def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypatch):
