@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .discretize import CMD, HAND, W
 from .study import greedy_chooser
-from .tasks import PhaseExplorer, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
+from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
 
 __all__ = ["release_offsets", "release_table", "trace_failures"]
 
@@ -49,8 +50,7 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     est = phase_estimate(data, phase, P)
     stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
     index = est.pair_index()
-    fb = PhaseExplorer(data, phases, gamma, 0.0)
-    choose, (pol, _) = greedy_chooser(phases, data, {}, gamma, fb, pessimism)
+    choose, (pol, _) = greedy_chooser(phases, data, {}, gamma, None, pessimism)
     steps: list[str] = []
 
     def logged(i, c):
@@ -58,8 +58,8 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
         if i == phase:
             F = env.feature_vector()
             k = index.get((c, a))
-            steps.append(f"obj-goal {np.round(F[3:6] - F[12:15], 3)} hand-obj {np.round(F[0:3] - F[3:6], 3)} "
-                         f"w {F[6]:.3f} cmd {F[7]:.2f} cell {c} {P.action_name(a)} "
+            steps.append(f"obj-goal {np.round(F[OBJ] - F[GOAL], 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
+                         f"w {F[W]:.3f} cmd {F[CMD]:.2f} cell {c} {P.action_name(a)} "
                          f"n={0 if k is None else est.n[k]} stay={0.0 if k is None else stay[k]:.2f} "
                          f"V={pol.values[i][c]:.2f}")
         return a

@@ -182,7 +182,10 @@ def frontier(greedy, value, explore):
 def greedy_chooser(phases, data, sources, gamma, fallback, pessimism=0.0, report=False):
     """The policy evaluated (and run in exploit episodes): the composite optimum of the exact
     models, pulled back per phase; where a model has no action at a cell, ``fallback``'s
-    greedy action (counted).  Returns (choose, (policy, fallback counter))."""
+    greedy action (counted; None: a greedy ``PhaseExplorer`` of ``data``, as in evaluation).
+    Returns (choose, (policy, fallback counter))."""
+    if fallback is None:
+        fallback = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
     models = build_task_models(data, phases, sources, pessimism=pessimism)
     models.check()
     pol = solve_task(models, gamma, report=report)
@@ -202,8 +205,7 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
     """Success of the greedy policy over ``n_eps`` episodes on placements
     ``[placements[0], placements[1] + j]`` (default ``(seed, 1_000_000)``: the curves' own)."""
     p0, p1 = placements or (seed, 1_000_000)
-    fb = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
-    choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, fb, pessimism, report)
+    choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, None, pessimism, report)
     if report:
         log(f"  forward-moving: {pol.forward_moving}")
         log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
