@@ -8,7 +8,7 @@
   open).  With no actions in N_0 both morphisms are genuine (psi, T and R conditions
   are vacuous; only the state map matters) and ``Morphism.check()`` passes.
 - ``solve``: the composite ``catmdp.ZigZag(...).composite()`` is solved by value
-  iteration (``catmdp.value_iteration`` when present, else the float fallback here);
+  iteration (``catmdp.value_iteration``);
   ``PolicyTable`` pulls the apex policy back along the legs to one discrete action per
   cell for each phase (-1 where the model has no action).
 """
@@ -18,14 +18,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from catmdp import MDP, Morphism
 
 from .discretize import LiftDiscretizer, ReachDiscretizer
 from .samples import EpisodeSamples, Estimate, estimate
 
-__all__ = ["Models", "PolicyTable", "build_models", "estimates", "solve", "value_iteration_float"]
+__all__ = ["Models", "PolicyTable", "build_models", "estimates", "solve"]
 
 
 def cell_potential(cells, phi, n_cells: int, default: np.ndarray) -> np.ndarray:
@@ -126,31 +125,6 @@ def build_models(data: EpisodeSamples, reach: ReachDiscretizer, lift: LiftDiscre
     return Models(M_r, M_l, N0, to_reach, to_lift, er, el)
 
 
-def value_iteration_float(M, gamma: float, tol: float = 1e-8, max_iter: int = 10_000):
-    """Float value iteration on a catmdp MDP: (values, Q, policy); terminal states 0, -1."""
-    T = sp.csr_array(M.T)
-    R = np.asarray(M.R, dtype=np.float64)
-    psi = np.asarray(M.psi)
-    V = np.zeros(M.n_states)
-    has = np.bincount(psi, minlength=M.n_states) > 0
-    for _ in range(max_iter):
-        Q = R + gamma * (T @ V)
-        V2 = np.full(M.n_states, -np.inf)
-        np.maximum.at(V2, psi, Q)
-        V2[~has] = 0.0
-        if np.max(np.abs(V2 - V), initial=0.0) < tol:
-            V = V2
-            break
-        V = V2
-    Q = R + gamma * (T @ V)
-    policy = np.full(M.n_states, -1, dtype=np.int64)
-    order = np.lexsort((np.arange(len(Q)), -Q, psi))  # by state, best Q first, lowest index on ties
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = psi[order][1:] != psi[order][:-1]
-    policy[psi[order][first]] = order[first]
-    return V, Q, policy
-
-
 @dataclass
 class PolicyTable:
     """Per phase: discrete action per cell (-1: no modelled action), and the apex values."""
@@ -174,44 +148,13 @@ def _pullback(leg, est: Estimate, apex_policy: np.ndarray, apex_values: np.ndarr
 
 
 def _vi(M, gamma, tol):
-    """(values, policy, solver name): catmdp's value iteration when present, else the fallback."""
-    import importlib
-
+    """(values, policy, solver name) of ``catmdp.value_iteration`` on M."""
     import catmdp
 
-    vi = getattr(catmdp, "value_iteration", None)
-    if vi is None:  # written concurrently: not exported by catmdp at the time of writing
-        try:
-            vi = getattr(importlib.import_module("catmdp.solve"), "value_iteration", None)
-        except ImportError:
-            vi = None
-    if vi is not None:
-        res = vi(M.to_float(), gamma, tol=tol)
-        return (np.asarray(res.values, dtype=np.float64), np.asarray(res.policy, dtype=np.int64),
-                f"{vi.__module__}.{vi.__name__}")
-    V, _, policy = value_iteration_float(M, gamma, tol)
-    return V, policy, "robosuite_bridge.model.value_iteration_float"
-
-
-def _stitch(zz, policies):
-    import importlib
-
-    try:
-        sp_ = importlib.import_module("catmdp.theorem3").stitched_policy
-    except (ImportError, AttributeError):
-        sp_ = None
-    import catmdp
-
-    sp_ = getattr(catmdp, "stitched_policy", sp_)
-    if sp_ is not None:
-        return np.asarray(sp_(zz, policies)[0], dtype=np.int64)
-    comp = zz.composite()
-    policy = np.full(comp.apex.n_states, -1, dtype=np.int64)
-    for leg, pi in zip(comp.legs, policies):
-        pi = np.asarray(pi, dtype=np.int64)
-        acts = pi >= 0
-        policy[np.asarray(leg.f)[acts]] = np.asarray(leg.g)[pi[acts]]
-    return policy
+    res = catmdp.value_iteration(M.to_float(), gamma, tol=tol)
+    vi = catmdp.value_iteration
+    return (np.asarray(res.values, dtype=np.float64), np.asarray(res.policy, dtype=np.int64),
+            f"{vi.__module__}.{vi.__name__}")
 
 
 def solve(models: Models, gamma: float = 0.95, tol: float = 1e-8, mode: str = "composite") -> PolicyTable:
@@ -232,7 +175,7 @@ def solve(models: Models, gamma: float = 0.95, tol: float = 1e-8, mode: str = "c
     elif mode == "stitched":
         Vr, pr, solver = _vi(models.reach, gamma, tol)
         Vl, pl, _ = _vi(models.lift, gamma, tol)
-        policy = _stitch(zz, [pr, pl])
+        policy = np.asarray(catmdp.stitched_policy(zz, [pr, pl])[0], dtype=np.int64)
         V = np.zeros(apex.n_states)
         leg_r, leg_l = comp.legs
         V[np.asarray(leg_r.f)] = Vr

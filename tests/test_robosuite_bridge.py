@@ -237,18 +237,6 @@ def test_models_pass_morphism_checks_and_compose():
     assert t.values_reach[start] > R.task_reward
 
 
-def test_value_iteration_float_fallback():
-    from robosuite_bridge.model import value_iteration_float
-
-    M = catmdp.MDP.from_dict({"states": ["a", "b", "c"], "actions": {
-        "stay": {"state": "a", "T": {"a": 1}, "R": 0},
-        "go": {"state": "a", "T": {"b": "1/2", "c": "1/2"}, "R": 1},
-        "b1": {"state": "b", "T": {"c": 1}, "R": 2}}})
-    V, Q, pol = value_iteration_float(M, 0.5, tol=1e-12)
-    assert pol.tolist() == [1, 2, -1]
-    assert V[1] == pytest.approx(2.0) and V[0] == pytest.approx(1 + 0.5 * 0.5 * 2.0)
-
-
 # ------------------------------------------------ loop with a fake env
 class FakeEnv:
     """Point-mass kinematics standing in for robosuite: the hand moves 2 cm per unit
