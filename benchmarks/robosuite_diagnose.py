@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     env = TaskEnv(a.task, a.seed)
     try:
         rows = trace_failures(env, phases, data, a.phase % len(phases), a.episodes, at,
-                              pessimism=TASKS[a.task].eval_pessimism, last=a.last)
+                              pessimism=TASKS[a.task].pessimism, last=a.last)
     finally:
         env.close()
     for r in rows:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .discretize import CMD, HAND, W
+from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
 from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
 
@@ -41,7 +42,7 @@ def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015,
 
 
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,
-                   pessimism: float = 0.0, last: int = 20) -> list[dict]:
+                   pessimism: Pessimism = NO_PESSIMISM, last: int = 20) -> list[dict]:
     """Run the evaluated policy (``study.evaluate``'s) on ``n_eps`` placements ``[p0, p1 +
     j]``; for each episode the outcome, and for the failures the last ``last`` steps of
     ``phase``: offsets, finger width and command, cell, action, that pair's sample count

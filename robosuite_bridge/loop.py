@@ -72,7 +72,7 @@ def explore_q(est, prior, terminal, gamma: float, iters: int = 300, V0=None) -> 
     nC, nA = est.n_cells, est.n_actions
     if len(est.pairs):
         rows = est.pairs[:, 0] * nA + est.pairs[:, 1]
-        P = sp.csr_array(est.counts.astype(np.float64) / np.maximum(est.n, 1)[:, None])
+        P = sp.csr_array(est.counts.astype(np.float64) / np.maximum(est.counts.sum(axis=1), 1)[:, None])
     else:
         rows = np.zeros(0, np.int64)
     term = np.zeros(nC, dtype=bool)

@@ -24,7 +24,7 @@ import scipy.sparse as sp
 
 from catmdp.io import atomic_write_bytes
 
-__all__ = ["Estimate", "EpisodeSamples", "SampleStore", "atomic_write_bytes", "estimate"]
+__all__ = ["NO_PESSIMISM", "Estimate", "EpisodeSamples", "Pessimism", "SampleStore", "atomic_write_bytes", "estimate"]
 
 N_FEAT = 12
 
@@ -157,12 +157,37 @@ class Estimate:
                                state_labels=sl, action_labels=al)
 
 
+@dataclass(frozen=True)
+class Pessimism:
+    """The lower bounds of an evaluation model (``estimate``): each mean reward lowered by
+    ``reward`` / sqrt(n), and ``stay`` pseudo-samples of "no effect" added to every sampled
+    pair (a self-loop with reward 0, the potential-difference reward of no motion): a pair
+    seen n times moves as observed with weight n / (n + stay) only, so a rare lucky
+    transition is not trusted."""
+
+    reward: float = 0.0
+    stay: int = 0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.reward) and self.reward >= 0):
+            raise ValueError(f"Pessimism.reward must be a finite number >= 0, got {self.reward!r}")
+        if isinstance(self.stay, bool) or not isinstance(self.stay, (int, np.integer)) or self.stay < 0:
+            raise ValueError(f"Pessimism.stay must be an integer >= 0, got {self.stay!r}")
+
+
+NO_PESSIMISM = Pessimism()
+
+
 def estimate(cells, actions, next_cells, rewards, n_cells: int, n_actions: int,
-             max_denominator: int = 10**6, exclude_cells=(), pessimism: float = 0.0) -> Estimate:
+             max_denominator: int = 10**6, exclude_cells=(), pessimism: float = 0.0,
+             stay: int = 0) -> Estimate:
     """Counts per (cell, action, next cell) and mean rewards.  Samples starting in
     ``exclude_cells`` (terminal cells such as a sub-task's goal) are dropped.
-    ``pessimism`` c > 0 lowers each mean reward by c / sqrt(n) (a lower confidence
-    bound: rarely tried actions are not trusted; R stays a bounded-denominator rational)."""
+    ``stay`` k > 0 adds k "no effect" samples to each pair (count k on its own cell,
+    reward 0: R = n mean / (n + k)); ``pessimism`` c > 0 then lowers each mean reward
+    by c / sqrt(n) (a lower confidence bound: rarely tried actions are not trusted; R stays
+    a bounded-denominator rational, T exact counts; ``n`` stays the real sample count)."""
+    Pessimism(pessimism, stay)  # validates both
     cells = np.asarray(cells, dtype=np.int64)
     actions = np.asarray(actions, dtype=np.int64)
     next_cells = np.asarray(next_cells, dtype=np.int64)
@@ -173,12 +198,15 @@ def estimate(cells, actions, next_cells, rewards, n_cells: int, n_actions: int,
     uniq, inv = np.unique(key, return_inverse=True)
     inv = inv.ravel()
     pairs = np.stack([uniq // n_actions, uniq % n_actions], axis=1).astype(np.int64)
-    counts = sp.csr_array(sp.coo_array((np.ones(len(key), dtype=np.int64), (inv, next_cells)),
-                                       shape=(len(uniq), n_cells)))
-    counts.sum_duplicates()
     n = np.bincount(inv, minlength=len(uniq)).astype(np.int64)
+    rows = np.r_[inv, np.arange(len(uniq))] if stay else inv
+    cols = np.r_[next_cells, pairs[:, 0]] if stay else next_cells
+    vals = np.r_[np.ones(len(key), dtype=np.int64), np.full(len(uniq), stay, dtype=np.int64)] if stay else \
+        np.ones(len(key), dtype=np.int64)
+    counts = sp.csr_array(sp.coo_array((vals, (rows, cols)), shape=(len(uniq), n_cells)))
+    counts.sum_duplicates()
     sums = np.bincount(inv, weights=rewards, minlength=len(uniq))
-    mean = sums / np.maximum(n, 1)
+    mean = sums / np.maximum(n + stay, 1)
     if pessimism:
         mean = mean - pessimism / np.sqrt(np.maximum(n, 1))
     return Estimate(n_cells, n_actions, pairs, counts, mean, n, max_denominator)

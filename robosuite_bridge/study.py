@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .samples import atomic_write_bytes
+from .samples import NO_PESSIMISM, Pessimism, atomic_write_bytes
 from .tasks import (
     TASKS,
     Monolithic,
@@ -123,7 +123,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 final = not targets
                 r = (evaluate_mono(env, mono, data, seed, eval_episodes, horizon, gamma) if mono is not None else
                      evaluate(env, phases, data, sources, seed, eval_episodes, gamma, report=report and final,
-                              log=log, pessimism=spec.eval_pessimism))
+                              log=log, pessimism=spec.pessimism))
                 r.update(task=task, method=method, seed=seed, train_steps=n, sampled_steps=sampled,
                          episodes=len(eps), wall_s=round(time.time() - t0, 1))
                 rows.append(r)
@@ -153,7 +153,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
                 act = lambda i, c, x=ex, r=rng: x.act(i, c, r)  # noqa: E731
                 if exploit:
-                    greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, spec.eval_pessimism)
+                    greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, spec.pessimism)
                     act = exploit_policy(greedy, lambda i, c, p=pol: p.values[i][c], act)
                 ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
@@ -179,7 +179,7 @@ def frontier(greedy, value, explore):
     return choose
 
 
-def greedy_chooser(phases, data, sources, gamma, fallback, pessimism=0.0, report=False):
+def greedy_chooser(phases, data, sources, gamma, fallback, pessimism: Pessimism = NO_PESSIMISM, report=False):
     """The policy evaluated (and run in exploit episodes): the composite optimum of the exact
     models, pulled back per phase; where a model has no action at a cell, ``fallback``'s
     greedy action (counted; None: a greedy ``PhaseExplorer`` of ``data``, as in evaluation).
@@ -200,7 +200,7 @@ def greedy_chooser(phases, data, sources, gamma, fallback, pessimism=0.0, report
     return choose, (pol, nfb)
 
 
-def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism=0.0,
+def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism: Pessimism = NO_PESSIMISM,
              placements=None):
     """Success of the greedy policy over ``n_eps`` episodes on placements
     ``[placements[0], placements[1] + j]`` (default ``(seed, 1_000_000)``: the curves' own)."""
@@ -209,7 +209,8 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
     if report:
         log(f"  forward-moving: {pol.forward_moving}")
         log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
-    wins, steps, why = 0, 0, {}
+    wins, steps = 0, 0
+    why: dict[str, int] = {}
     for j in range(n_eps):
         _, ok, st, r = run_task_episode(env, phases, choose, [p0, p1 + j], record=False)
         wins += ok
@@ -258,7 +259,9 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
             log=print, env_for=TaskEnv, placements=HELDOUT) -> list[dict]:
     """Run the final model of each finished compositional run ``OUT/<task>/compositional/
     seed_K`` (its ``samples.npz``) on ``n_eps`` placements ``[placements[0], placements[1]
-    + j]`` (default ``HELDOUT``); rows also written to ``OUT/<task>/compositional/heldout.csv``."""
+    + j]`` (default ``HELDOUT``); rows also written to ``OUT/<task>/compositional/`` under
+    ``heldout_name`` (``heldout.csv`` for the task's own settings: a variant never
+    overwrites it)."""
     spec = spec or TASKS[task]
     phases = phases_for(task)
     base = Path(out) / task / "compositional"
@@ -270,14 +273,24 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         data = TaskSamples.load(path)
         env = env_for(task, seed)
         try:
-            r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.eval_pessimism, placements=placements)
+            r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.pessimism, placements=placements)
         finally:
             env.close()
         r.update(task=task, method="compositional", seed=seed, train_steps=len(data), sampled_steps=len(data))
         log(f"[{task}/heldout/seed {seed}] {len(data)} samples: success {r['success_rate']:.2f} {r['outcomes']}")
         rows.append(r)
-    _write(base / "heldout.csv", rows)
+    _write(base / heldout_name(task, spec, placements), rows)
     return rows
+
+
+def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT) -> str:
+    """``heldout.csv``, with a suffix for each setting that differs from ``TASKS[task]`` and
+    the held-out placements: ``heldout_p3_stay2_at0-1000000.csv``."""
+    d = TASKS[task]
+    parts = ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
+        ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
+        ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else [])
+    return "heldout" + "".join("_" + p for p in parts) + ".csv"
 
 
 def resume(root) -> tuple[list[TaskSamples], list[dict]]:
@@ -440,6 +453,8 @@ def main(argv=None) -> int:
                     help="every N-th training episode runs the evaluated greedy policy (0: never)")
     ap.add_argument("--pessimism", type=float, default=None,
                     help="override the tasks' evaluation pessimism c (TaskSpec.eval_pessimism; ablations)")
+    ap.add_argument("--stay", type=int, default=None,
+                    help="override the evaluation models' 'no effect' pseudo-samples per pair (TaskSpec.eval_stay)")
     ap.add_argument("--frontier", choices=("on", "off"), default=None,
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
     ap.add_argument("--heldout", type=int, default=0, metavar="N",
@@ -458,7 +473,7 @@ def main(argv=None) -> int:
             raise SystemExit(f"unknown task {t}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    over = {k: v for k, v in (("eval_pessimism", a.pessimism),
+    over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
     specs = {t: replace(TASKS[t], **over) for t in tasks}
     if a.heldout:

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W
-from .samples import Estimate, estimate
+from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
@@ -63,6 +63,9 @@ class TaskSpec:
     placements [7, 2e6 + j], disjoint from the evaluation placements, c = 0 -> 1.0: Can
     (seed 0, 20k samples) 0.00 -> 0.70; Nut (seed 0 at 15k / 30k, seed 1 at 30k samples)
     0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75.  Stack: 0 (see ``frontier``)."""
+    eval_stay: int = 0
+    """The evaluation models' "no effect" pseudo-samples per pair (``samples.Pessimism.stay``).
+    0 for every task: 3 did not help on the held-out placements (docs, round 6)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -74,6 +77,12 @@ class TaskSpec:
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
     with a fixed orientation a scripted grasp of the handle lifted the nut in 5 of 8
     placements (diagonal handles slip), servoed through this class in 10 of 10 (see docs)."""
+
+
+    @property
+    def pessimism(self) -> Pessimism:
+        """The evaluation models' lower bounds (``eval_pessimism``, ``eval_stay``)."""
+        return Pessimism(self.eval_pessimism, self.eval_stay)
 
 
 TASKS = {
@@ -520,7 +529,8 @@ class TaskSamples:
         return cls.concat(parts)
 
 
-def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6, pessimism: float = 0.0) -> Estimate:
+def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
+                   pessimism: Pessimism = NO_PESSIMISM) -> Estimate:
     m = data.phase == i
     F, F2 = data.F[m], data.F2[m]
     c, c2 = ph.cells(F), ph.cells(F2)
@@ -528,7 +538,7 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6, pessimi
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
-                    exclude_cells=ph.terminal_cells(), pessimism=pessimism)
+                    exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward, stay=pessimism.stay)
 
 
 def switch_cells(data: TaskSamples, i: int, phases) -> tuple[np.ndarray, np.ndarray]:
@@ -561,7 +571,7 @@ class TaskModels:
 
 
 def build_task_models(data: TaskSamples, phases, sources: dict | None = None,
-                      max_denominator=10**6, pessimism: float = 0.0) -> TaskModels:
+                      max_denominator=10**6, pessimism: Pessimism = NO_PESSIMISM) -> TaskModels:
     """Exact MDPs per phase; ``sources[i]`` replaces the samples of phase i (reuse: another
     task's samples, already re-indexed to phase i) or is added to them (``("add", samples)``:
     recycle)."""

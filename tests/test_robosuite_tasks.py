@@ -4,10 +4,14 @@ samples and a point-mass fake environment: no simulator (passes without robosuit
 from __future__ import annotations
 
 import csv
+from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from robosuite_bridge.samples import Pessimism, estimate
 from robosuite_bridge.tasks import (
     N_TASK_FEAT,
     TASKS,
@@ -165,11 +169,44 @@ def test_stack_models_check_compose_and_satisfy_theorem3_report(stack_data):
 
 def test_pessimistic_models_lower_rare_pairs_most(stack_data):
     phases = phases_for("stack")
-    plain, pess = build_task_models(stack_data, phases), build_task_models(stack_data, phases, pessimism=1.0)
+    plain, pess = build_task_models(stack_data, phases), build_task_models(stack_data, phases, pessimism=Pessimism(1.0))
     pess.check()
     for a, b in zip(plain.ests, pess.ests):
         np.testing.assert_allclose(a.R_float - b.R_float, 1.0 / np.sqrt(a.n))
         assert (a.counts != b.counts).nnz == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(0, 4), st.sampled_from([0.0, 0.5, 2.0]))
+def test_stay_pseudo_samples_shrink_each_pair_towards_no_effect(seed, k, c):
+    """Pessimism(c, k): every sampled pair gets k samples on its own cell with reward 0, so
+    T(own) = (count + k) / (n + k), R = n mean / (n + k) - c / sqrt(n); n stays the real count;
+    k = 0 is the plain estimate."""
+    rng = np.random.default_rng(seed)
+    m, nc, na = int(rng.integers(1, 60)), 6, 3
+    cells, acts, nxt = rng.integers(0, nc, m), rng.integers(0, na, m), rng.integers(0, nc, m)
+    rew = rng.normal(size=m)
+    base = estimate(cells, acts, nxt, rew, nc, na)
+    e = estimate(cells, acts, nxt, rew, nc, na, pessimism=c, stay=k)
+    np.testing.assert_array_equal(e.pairs, base.pairs)
+    np.testing.assert_array_equal(e.n, base.n)
+    own = (np.arange(len(e.pairs)), e.pairs[:, 0])
+    diff = (e.counts - base.counts).toarray()
+    assert (diff[own] == k).all() and diff.sum() == k * len(e.pairs)
+    np.testing.assert_allclose(e.R_float, base.R_float * base.n / (base.n + k) - c / np.sqrt(base.n))
+    M = e.to_mdp()  # exact: T(own) = (count + k) / (n + k) as a rational
+    assert M.is_exact
+    num = M.T_num_csr
+    for i, (cell, _) in enumerate(e.pairs):
+        assert Fraction(int(num[i, cell]), int(M.T_den[i])) == Fraction(int(base.counts[i, cell]) + k, int(e.n[i]) + k)
+
+
+def test_pessimism_rejects_bad_bounds():
+    for bad in (dict(reward=-1.0), dict(reward=float("nan")), dict(stay=-1), dict(stay=1.5), dict(stay=True)):
+        with pytest.raises(ValueError, match="Pessimism"):
+            Pessimism(**bad)
+    with pytest.raises(ValueError, match="stay"):
+        estimate([0], [0], [0], [0.0], 1, 1, stay=-2)
 
 
 def test_reuse_sources_replace_and_recycle_adds(stack_data):
@@ -437,6 +474,13 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     assert seeds == [[0, 1_000_000], [0, 1_000_001]]  # seed 1's model on seed 0's evaluation placements
     with pytest.raises(FileNotFoundError, match="seed 2"):
         study.heldout(tmp_path, "stack", [2], 3, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
+    # a variant (other placements, other lower bounds) is written beside heldout.csv, never over it
+    assert (tmp_path / "stack" / "compositional" / "heldout_at0-1000000.csv").exists()
+    assert [float(r["success_rate"]) for r in csv.DictReader(open(tmp_path / "stack" / "compositional" /
+                                                                  "heldout.csv"))] == [r["success_rate"] for r in rows]
+    spec = study.replace(study.TASKS["stack"], eval_pessimism=3.0, eval_stay=2)
+    assert study.heldout_name("stack", spec) == "heldout_p3_stay2.csv"
+    assert study.heldout_name("stack", study.TASKS["stack"]) == "heldout.csv"
 
 
 def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
@@ -506,8 +550,9 @@ def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypa
     monkeypatch.setattr(study, "run", lambda t, m, s, *a, spec=None, **k: got.append((t, spec)))
     monkeypatch.setattr(study, "_outputs", lambda *a: None)
     study.main(["--tasks", "stack,nut", "--methods", "compositional", "--out", str(tmp_path),
-                "--pessimism", "0.5", "--frontier", "on"])
-    assert [(t, s.eval_pessimism, s.frontier) for t, s in got] == [("stack", 0.5, True), ("nut", 0.5, True)]
+                "--pessimism", "0.5", "--frontier", "on", "--stay", "2"])
+    assert [(t, s.eval_pessimism, s.frontier, s.pessimism) for t, s in got] == [
+        ("stack", 0.5, True, Pessimism(0.5, 2)), ("nut", 0.5, True, Pessimism(0.5, 2))]
     got.clear()
     study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path)])
     assert got == [("stack", study.TASKS["stack"])]
