@@ -463,8 +463,8 @@ def main(argv=None) -> int:
                     help="with --heldout: placements [S, B + j] instead of the held-out [7, 2000000 + j] "
                          "(e.g. another seed's evaluation placements S,1000000)")
     ap.add_argument("--summary", action="store_true",
-                    help="run nothing: print the table of OUT's curves against the authors' (also OUT/summary.md) "
-                         "and write OUT/curves.csv and the figures")
+                    help="run nothing: print the table of OUT's curves of TASKS x METHODS against the authors' "
+                         "(also OUT/summary.md) and write OUT/curves.csv (every curve of OUT) and the tasks' figures")
     a = ap.parse_args(argv)
     tasks = [t for t in a.tasks.split(",") if t]
     methods = [m for m in a.methods.split(",") if m]
@@ -484,11 +484,11 @@ def main(argv=None) -> int:
             print(f"{t}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0
     if a.summary:
-        rows = [r for r in collect(out) if r["task"] in tasks and r["method"] in methods]
-        text = summary_markdown(summary(rows))
+        every = collect(out)
+        text = summary_markdown(summary([r for r in every if r["task"] in tasks and r["method"] in methods]))
         atomic_write_bytes(out / "summary.md", (text + "\n").encode())
         print(text)
-        _outputs(out, rows, tasks)
+        _outputs(out, every, tasks)  # every curve of OUT: a summary of a subset does not drop the rest
         return 0
     for t in tasks:
         for m in methods:

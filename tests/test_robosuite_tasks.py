@@ -281,8 +281,8 @@ def test_study_run_on_fake_env_writes_curves(tmp_path):
     assert {r["method"] for r in got} == {"compositional", "baseline", "reuse"}
     assert study.main(["--tasks", "stack", "--methods", "compositional,reuse", "--out", str(tmp_path), "--summary"]) == 0
     assert "| stack | compositional |" in (tmp_path / "summary.md").read_text()
-    with open(tmp_path / "curves.csv") as fh:  # --summary also writes the curves (and figures) of what it read
-        assert len(fh.readlines()) == 1 + sum(r["method"] != "baseline" for r in got)
+    with open(tmp_path / "curves.csv") as fh:  # --summary also writes OUT's curves: all of them, not the subset
+        assert len(fh.readlines()) == 1 + len(got)
     with pytest.raises(ValueError):
         study.sources_for("recycle", "stack", lift)
 
