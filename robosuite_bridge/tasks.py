@@ -317,22 +317,10 @@ class PlaceDiscretizer(_Phase):
     horizon: int = 30
     name: str = "place"
 
-    lead_peg: tuple[float, float] | None = None
-    """Nut: the peg's xy.  When set, the place state gains the axis ``lead`` (edge 0.5): the
-    cosine between the handle's direction (nut centre -> handle) and the direction to the peg
-    (nut centre -> peg), so a leading handle (which the hand holds) is told from a trailing
-    one.  Measured on round 4's Nut samples (5 seeds x 30k): carried below the peg top 3-15
-    cm from it, a move of 1 moved the nut a median 3.2 mm with the handle leading (cos >=
-    0.5, 2,544 steps; 49% under 3 mm: blocked) against 15-16 mm otherwise (11-13%)."""
-
     @property
     def grid(self):
-        edges = [self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd]
-        names = ["dx", "dy", "dz", "w", "cmd"]
-        if self.lead_peg is not None:
-            edges.append((0.5,))
-            names.append("lead")
-        return Grid(tuple(edges), tuple(names))
+        return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd),
+                    ("dx", "dy", "dz", "w", "cmd"))
 
     done_cell = property(lambda s: s.grid.n_cells)
     """The absorbing cell every successful transition enters (terminal): without it the
@@ -356,19 +344,7 @@ class PlaceDiscretizer(_Phase):
 
     def cells(self, F):
         F = np.atleast_2d(F)
-        cols = [self.offset(F), F[:, W], F[:, CMD]] + ([self.lead(F)] if self.lead_peg is not None else [])
-        return self.grid.cells(np.column_stack(cols))
-
-    def lead(self, F) -> np.ndarray:
-        """cos(nut centre -> handle, nut centre -> peg) (``lead_peg``; 0 at the peg).  The goal
-        column is the peg shifted by handle - centre, so both come from the features:
-        handle - centre = goal - peg, peg - centre = -(grasp point - goal)."""
-        F = np.atleast_2d(F)
-        u = F[:, GOAL][:, :2] - np.asarray(self.lead_peg, dtype=np.float64)
-        v = -self.offset(F)[:, :2]
-        nu, nv = np.linalg.norm(u, axis=1), np.linalg.norm(v, axis=1)
-        ok = (nu > 1e-9) & (nv > 1e-9)
-        return np.where(ok, (u * v).sum(axis=1) / np.where(ok, nu * nv, 1.0), 0.0)
+        return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
         ctx.pop("release_at", None)
@@ -445,8 +421,6 @@ class PlaceDiscretizer(_Phase):
 
 WIDE_XY = (-0.30, -0.20, -0.10, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.10, 0.20, 0.30)
 """Place xy edges for Can: the can crosses the centre line ~0.37 m short of its bin quadrant."""
-NUT_PEG = (0.23, -0.10)
-"""The round peg's xy (robosuite NutAssembly's peg2 body, fixed; ``PlaceDiscretizer.lead_peg``)."""
 NUT_XY = (-0.40, *WIDE_XY, 0.40)
 """Place xy edges for Nut: the nut is raised ~0.34 m (x) from the round peg; with the
 default +-0.10 edges every place step ran inside one outer bin and ``open`` was tried
@@ -480,8 +454,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # off; seed 0, 25k-30k steps), horizon 60 (measured, see docs)
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
-                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        lead_peg=NUT_PEG)
+                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ValueError(p)

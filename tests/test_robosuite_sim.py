@@ -110,24 +110,3 @@ def test_episode_seed_fixes_composite_sampler_placements(task):
         assert np.abs(got[0] - got[1]).max() > 1e-4
     finally:
         env.close()
-
-
-def test_nut_peg_is_the_lead_axis_origin():
-    """NUT_PEG is robosuite's peg2 xy, and ``PlaceDiscretizer.lead`` (from the features alone)
-    is the cosine between nut centre -> handle and nut centre -> peg read from the bodies."""
-    from robosuite_bridge.tasks import NUT_PEG, TaskEnv, phases_for
-
-    env = TaskEnv("nut", 0)
-    try:
-        for seed in ([7, 1], [7, 2]):
-            env.reset(seed)
-            F = env.feature_vector()
-            d = env.env.sim.data
-            peg = d.body_xpos[env.env.peg2_body_id][:2]
-            np.testing.assert_allclose(peg, NUT_PEG, atol=1e-3)
-            centre = d.body_xpos[env._obj_body()][:2]
-            u, v = F[3:5] - centre, peg - centre
-            cos = u @ v / (np.linalg.norm(u) * np.linalg.norm(v))
-            assert phases_for("nut")[2].lead(F)[0] == pytest.approx(cos, abs=1e-2)
-    finally:
-        env.close()

@@ -14,7 +14,6 @@ from hypothesis import strategies as st
 from robosuite_bridge.samples import Pessimism, estimate
 from robosuite_bridge.tasks import (
     N_TASK_FEAT,
-    NUT_PEG,
     TASKS,
     LiftPhase,
     Monolithic,
@@ -200,28 +199,6 @@ def test_stay_pseudo_samples_shrink_each_pair_towards_no_effect(seed, k, c):
     num = M.T_num_csr
     for i, (cell, _) in enumerate(e.pairs):
         assert Fraction(int(num[i, cell]), int(M.T_den[i])) == Fraction(int(base.counts[i, cell]) + k, int(e.n[i]) + k)
-
-
-def test_nut_place_state_tells_a_leading_handle_from_a_trailing_one():
-    """The goal column is the peg shifted by handle - centre: ``lead`` = cos(centre -> handle,
-    centre -> peg) from the features; the nut's place grid has the lead axis (2 bins)."""
-    P = phases_for("nut")[2]
-    plain = PlaceDiscretizer(edges_xy=P.edges_xy)
-    assert P.lead_peg == NUT_PEG and P.n_cells == 2 * (plain.n_cells - 1) + 1
-    peg = np.array([*NUT_PEG, 0.97])
-    centre = peg + [-0.08, 0.0, -0.04]  # 8 cm short of the peg, below its top
-    got = []
-    for u in ([0.06, 0.0], [-0.06, 0.0], [0.0, 0.06], [0.042, 0.042]):
-        u3 = np.r_[u, 0.0]
-        F = fv(centre + u3, centre + u3, 0.05, 1.0, goal=peg + u3)
-        got.append(float(P.lead(F)[0]))
-        np.testing.assert_allclose(P.offset(F), [centre - peg])  # the offset is centre - peg
-    np.testing.assert_allclose(got, [1.0, -1.0, 0.0, np.sqrt(0.5)], atol=1e-12)
-    cells = [int(P.cells(fv(centre + np.r_[u, 0], centre + np.r_[u, 0], 0.05, 1.0, goal=peg + np.r_[u, 0]))[0])
-             for u in ([0.06, 0.0], [-0.06, 0.0])]
-    assert cells[0] != cells[1] and P.grid.unravel(cells)[:, :5].tolist()[0] == P.grid.unravel(cells)[:, :5].tolist()[1]
-    at_peg = fv(peg, peg, goal=peg)  # no direction to the peg: lead 0
-    assert P.lead(at_peg)[0] == 0.0
 
 
 def test_pessimism_rejects_bad_bounds():
