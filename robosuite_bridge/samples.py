@@ -199,10 +199,10 @@ def estimate(cells, actions, next_cells, rewards, n_cells: int, n_actions: int,
     inv = inv.ravel()
     pairs = np.stack([uniq // n_actions, uniq % n_actions], axis=1).astype(np.int64)
     n = np.bincount(inv, minlength=len(uniq)).astype(np.int64)
-    rows = np.r_[inv, np.arange(len(uniq))] if stay else inv
-    cols = np.r_[next_cells, pairs[:, 0]] if stay else next_cells
-    vals = np.r_[np.ones(len(key), dtype=np.int64), np.full(len(uniq), stay, dtype=np.int64)] if stay else \
-        np.ones(len(key), dtype=np.int64)
+    rows, cols, vals = inv, next_cells, np.ones(len(key), dtype=np.int64)
+    if stay:  # k samples of "no effect" per pair: its own cell (no explicit zeros when k = 0)
+        rows, cols = np.r_[rows, np.arange(len(uniq))], np.r_[cols, pairs[:, 0]]
+        vals = np.r_[vals, np.full(len(uniq), stay, dtype=np.int64)]
     counts = sp.csr_array(sp.coo_array((vals, (rows, cols)), shape=(len(uniq), n_cells)))
     counts.sum_duplicates()
     sums = np.bincount(inv, weights=rewards, minlength=len(uniq))
