@@ -78,6 +78,8 @@ class TaskSpec:
     with a fixed orientation a scripted grasp of the handle lifted the nut in 5 of 8
     placements (diagonal handles slip), servoed through this class in 10 of 10 (see docs)."""
 
+    def __post_init__(self):
+        Pessimism(self.eval_pessimism, self.eval_stay)  # validates both when the spec is made
 
     @property
     def pessimism(self) -> Pessimism:

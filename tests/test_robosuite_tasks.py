@@ -556,3 +556,5 @@ def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypa
     got.clear()
     study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path)])
     assert got == [("stack", study.TASKS["stack"])]
+    with pytest.raises(ValueError, match="stay"):  # before anything runs
+        study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path), "--stay", "-1"])
