@@ -8,9 +8,9 @@
   open).  With no actions in N_0 both morphisms are genuine (psi, T and R conditions
   are vacuous; only the state map matters) and ``Morphism.check()`` passes.
 - ``solve``: the composite ``catmdp.ZigZag(...).composite()`` is solved by value
-  iteration (``catmdp.value_iteration``);
-  ``PolicyTable`` pulls the apex policy back along the legs to one discrete action per
-  cell for each phase (-1 where the model has no action).
+  iteration (``catmdp.value_iteration``); ``PolicyTable`` pulls the apex policy back
+  along the legs to one discrete action per cell for each phase (-1 where the model
+  has no action).
 """
 
 from __future__ import annotations
@@ -149,10 +149,9 @@ def _pullback(leg, est: Estimate, apex_policy: np.ndarray, apex_values: np.ndarr
 
 def _vi(M, gamma, tol):
     """(values, policy, solver name) of ``catmdp.value_iteration`` on M."""
-    import catmdp
+    from catmdp import value_iteration as vi
 
-    res = catmdp.value_iteration(M.to_float(), gamma, tol=tol)
-    vi = catmdp.value_iteration
+    res = vi(M.to_float(), gamma, tol=tol)
     return (np.asarray(res.values, dtype=np.float64), np.asarray(res.policy, dtype=np.int64),
             f"{vi.__module__}.{vi.__name__}")
 
