@@ -350,8 +350,8 @@ class PlaceDiscretizer(_Phase):
     def cells(self, F):
         F = np.atleast_2d(F)
         cols = [self.offset(F), F[:, W], F[:, CMD]]
-        if self.speed_edges:
-            cols.append(np.linalg.norm(F[:, VEL], axis=1))
+        if self.speed_edges:  # only a closed grip carries: an open one is in the top bin
+            cols.append(np.where(F[:, CMD] > 0, np.linalg.norm(F[:, VEL], axis=1), np.inf))
         return self.grid.cells(np.column_stack(cols))
 
     def start(self, F, ctx):
@@ -404,11 +404,14 @@ class PlaceDiscretizer(_Phase):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
     in z, measured on seed 4's 30k samples)."""
     speed_edges: tuple[float, ...] = ()
-    """Optional 6th axis: hand speed ||v|| (m/s) bins.  Nut: a carried nut blocked by a
-    peg stands still while the hand pushes, and its offset cell is the one a free nut moves
-    on from; the speed tells them apart (Nut's training samples of the table's runs, moves
-    with the grip closed: below 0.03 m/s the next move shifted the nut < 3 mm in 0.43-0.91
-    of 2,000 steps, above 0.05 m/s in 0.01-0.04 of 44,000; see docs)."""
+    """Optional 6th axis: hand speed ||v|| (m/s) bins while the gripper is commanded closed
+    (command > 0; otherwise the top bin).  Nut: a carried nut blocked by a peg stands still
+    while the hand pushes, and its offset cell is the one a free nut moves on from; the
+    speed tells them apart (Nut's training samples of the table's runs, moves with the grip
+    closed: below 0.03 m/s the next move shifted the nut < 3 mm in 0.43-0.91 of 2,000
+    steps, above 0.05 m/s in 0.01-0.04 of 44,000).  On every cell (as first run) it also
+    split the released nut's cells, where the servoed hand is slow, and the traced failures
+    ran on their pairs sampled 0-2 times (see docs)."""
     nominal_speed: float = 0.2
     """Prior (exploration only): speed after a move, m/s per unit command (as reach's)."""
     nominal_gain: float = 0.04

@@ -94,6 +94,10 @@ def test_place_speed_axis_tells_a_blocked_carry_from_a_free_one():
     c_still, c_moving = int(P.cells(still)[0]), int(P.cells(moving)[0])
     assert P.grid.unravel([c_still, c_moving])[:, 5].tolist() == [0, 1]
     assert P.grid.unravel([c_still])[0, :5].tolist() == P.grid.unravel([c_moving])[0, :5].tolist()
+    released, released_moving = still.copy(), moving.copy()
+    released[7] = released_moving[7] = -1.0  # an open hand: one speed bin (the top one)
+    assert int(P.cells(released)[0]) == int(P.cells(released_moving)[0]) != int(P.cells(still)[0])
+    assert P.grid.unravel(P.cells(released))[0, 5] == 1
     _, c2, _ = P.nominal_prior()
     n, OPEN = P.grid.n_cells, P.n_actions - 1
     assert np.all(P.grid.unravel(c2[:n, :OPEN].ravel())[:, 5] == 1)
