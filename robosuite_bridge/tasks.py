@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .discretize import CMD, HAND, TABLE, VEL, Grid, LiftDiscretizer, ReachDiscretizer, W
+from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W
 from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
@@ -321,11 +321,8 @@ class PlaceDiscretizer(_Phase):
 
     @property
     def grid(self):
-        axes = (self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd)
-        names = ("dx", "dy", "dz", "w", "cmd")
-        if self.speed_edges:
-            return Grid((*axes, self.speed_edges), (*names, "speed"))
-        return Grid(axes, names)
+        return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd),
+                    ("dx", "dy", "dz", "w", "cmd"))
 
     done_cell = property(lambda s: s.grid.n_cells)
     """The absorbing cell every successful transition enters (terminal): without it the
@@ -349,10 +346,7 @@ class PlaceDiscretizer(_Phase):
 
     def cells(self, F):
         F = np.atleast_2d(F)
-        cols = [self.offset(F), F[:, W], F[:, CMD]]
-        if self.speed_edges:  # only a closed grip carries: an open one is in the top bin
-            cols.append(np.where(F[:, CMD] > 0, np.linalg.norm(F[:, VEL], axis=1), np.inf))
-        return self.grid.cells(np.column_stack(cols))
+        return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
         ctx.pop("release_at", None)
@@ -403,17 +397,6 @@ class PlaceDiscretizer(_Phase):
     """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
     in z, measured on seed 4's 30k samples)."""
-    speed_edges: tuple[float, ...] = ()
-    """Optional 6th axis: hand speed ||v|| (m/s) bins while the gripper is commanded closed
-    (command > 0; otherwise the top bin).  Nut: a carried nut blocked by a peg stands still
-    while the hand pushes, and its offset cell is the one a free nut moves on from; the
-    speed tells them apart (Nut's training samples of the table's runs, moves with the grip
-    closed: below 0.03 m/s the next move shifted the nut < 3 mm in 0.43-0.91 of 2,000
-    steps, above 0.05 m/s in 0.01-0.04 of 44,000).  On every cell (as first run) it also
-    split the released nut's cells, where the servoed hand is slow, and the traced failures
-    ran on their pairs sampled 0-2 times (see docs)."""
-    nominal_speed: float = 0.2
-    """Prior (exploration only): speed after a move, m/s per unit command (as reach's)."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -427,8 +410,6 @@ class PlaceDiscretizer(_Phase):
         c = self.grid.center(np.arange(n))
         x = np.repeat(c[:, None, :], nA, axis=1)  # (cell, action, axis)
         x[:, :, :3] += self.nominal_gain * self.moves[None, :, :3]
-        if self.speed_edges:  # a move sets the hand going (``open``'s successor is set below)
-            x[:, :, 5] = self.nominal_speed * np.abs(self.moves[None, :, :3]).max(axis=2)
         c2 = np.full((n + 1, nA), self.done_cell, np.int64)
         rew = np.zeros((n + 1, nA))
         c2[:n] = self.grid.cells(x.reshape(n * nA, -1)).reshape(n, nA)
@@ -475,8 +456,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # off; seed 0, 25k-30k steps), horizon 60 (measured, see docs)
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
-                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        speed_edges=(0.03,))
+                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ValueError(p)

@@ -80,31 +80,6 @@ def test_place_state_actions_and_reward():
     assert P.cells(far)[0] != P.cells(at)[0]
 
 
-def test_place_speed_axis_tells_a_blocked_carry_from_a_free_one():
-    """Nut's place state has a hand-speed axis: the same offset at rest and moving are two
-    cells; the exploration prior sends every move to the moving bin and keeps ``open`` in
-    its cell; without ``speed_edges`` the velocity is ignored."""
-    g = np.array([0.05, -0.05, TABLE + 0.065])
-    still, moving = fv(g + 0.1, g + 0.1, 0.04, 1.0), fv(g + 0.1, g + 0.1, 0.04, 1.0)
-    moving[9:12] = (0.15, 0.0, 0.05)
-    assert PlaceDiscretizer().cells(still)[0] == PlaceDiscretizer().cells(moving)[0]
-    P = phases_for("nut")[2]
-    assert P.speed_edges == (0.03,) and P.grid.names[-1] == "speed"
-    assert P.n_cells == 2 * PlaceDiscretizer(edges_xy=P.edges_xy).n_cells - 1  # one done cell
-    c_still, c_moving = int(P.cells(still)[0]), int(P.cells(moving)[0])
-    assert P.grid.unravel([c_still, c_moving])[:, 5].tolist() == [0, 1]
-    assert P.grid.unravel([c_still])[0, :5].tolist() == P.grid.unravel([c_moving])[0, :5].tolist()
-    released, released_moving = still.copy(), moving.copy()
-    released[7] = released_moving[7] = -1.0  # an open hand: one speed bin (the top one)
-    assert int(P.cells(released)[0]) == int(P.cells(released_moving)[0]) != int(P.cells(still)[0])
-    assert P.grid.unravel(P.cells(released))[0, 5] == 1
-    _, c2, _ = P.nominal_prior()
-    n, OPEN = P.grid.n_cells, P.n_actions - 1
-    assert np.all(P.grid.unravel(c2[:n, :OPEN].ravel())[:, 5] == 1)
-    far = np.abs(P.grid.center(np.arange(n))[:, :2]).max(axis=1) >= P.release_box[0]
-    assert np.array_equal(c2[:n, OPEN][far], np.arange(n)[far])
-
-
 # ------------------------------------------------------------ fake envs
 class FakeStack:
     """Point mass: the hand moves 2 cm per unit command; closing near the object for 2
