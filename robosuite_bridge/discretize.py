@@ -237,6 +237,11 @@ class LiftDiscretizer:
     step, and the hand was measured to drift up to 3.2 cm in 15 lift steps); > 0: x, y
     servo to the hand position at the start of the lift phase, command =
     clip(gain * (xy_hold - xy) / 0.05, -1, 1) (drift measured <= 3 mm with gain 2)."""
+    xy_speed_edges: tuple[float, ...] = ()
+    """Optional last axis: the hand's xy speed (m/s) bins.  Can: a hand that arrives from
+    reach still moving closes its fingers off the can (lift phases of round 6's 5 runs
+    starting below 0.06 m/s aborted 5-6% of the time, above it 10-22%); with the axis the
+    model values the two starts apart (docs/robosuite_study.md, fix 17)."""
 
     @property
     def grid(self) -> Grid:
@@ -245,6 +250,9 @@ class LiftDiscretizer:
         if self.use_grip_cmd:
             e.append(self.edges_cmd)
             names.append("cmd")
+        if self.xy_speed_edges:
+            e.append(self.xy_speed_edges)
+            names.append("xy speed")
         return Grid(tuple(e), tuple(names))
 
     @property
@@ -277,6 +285,8 @@ class LiftDiscretizer:
         cols = [F[:, 5] - F[:, TABLE], F[:, 2] - F[:, 5], F[:, W]]
         if self.use_grip_cmd:
             cols.append(F[:, CMD])
+        if self.xy_speed_edges:
+            cols.append(np.linalg.norm(F[:, VEL][:, :2], axis=1))
         return np.stack(cols, axis=1)
 
     def cells(self, F) -> np.ndarray:
@@ -308,8 +318,9 @@ class LiftDiscretizer:
 
     def interface_cell(self, cube_half: float = 0.021, width_open: float = 0.08) -> int:
         """The lift cell of every ``reached`` state: cube resting on the table, hand at the
-        cube's height (|d_z| < 1 cm), gripper fully open, command -1."""
+        cube's height (|d_z| < 1 cm), gripper fully open, command -1 (hand at rest)."""
         x = [cube_half, 0.0, width_open] + ([-1.0] if self.use_grip_cmd else [])
+        x += [0.0] if self.xy_speed_edges else []
         return int(self.grid.cells(np.asarray([x]))[0])
 
 

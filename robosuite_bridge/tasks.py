@@ -441,7 +441,9 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
-                                                  LiftDiscretizer().edges_zo, raise_height=h),
+                                                  LiftDiscretizer().edges_zo, raise_height=h,
+                                                  # Can: a hand still moving pushes the can (fix 17)
+                                                  xy_speed_edges=(0.06,) if spec.name == "can" else ()),
                                  last=(i == len(spec.phases) - 1),
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:

@@ -57,6 +57,22 @@ def test_lift_task_keeps_the_original_lift_bins():
     assert RaiseDiscretizer(raise_height=0.07).edges_zo.count(0.07) == 1
 
 
+def test_can_lift_sees_the_hands_xy_speed():
+    """Can's lift state has an xy-speed axis (a hand still moving when it closes pushes the
+    can); z speed does not enter it, and Stack's and Nut's lift states ignore the velocity."""
+    at_rest = fv([0, 0, TABLE + 0.06], [0, 0, TABLE + 0.06], 0.08, -1.0)
+    sliding, sinking = at_rest.copy(), at_rest.copy()
+    sliding[9:12], sinking[9:12] = (0.1, 0.05, 0.0), (0.0, 0.0, -0.2)
+    can, stack = phases_for("can")[1], phases_for("stack")[1]
+    cells = [int(can.cells(F)[0]) for F in (at_rest, sliding, sinking)]
+    assert can.grid.names[-1] == "xy speed" and cells[0] == cells[2] != cells[1]
+    assert can.grid.unravel(cells[:2])[:, :-1].tolist()[0] == can.grid.unravel(cells[:2])[:, :-1].tolist()[1]
+    assert len({int(stack.cells(F)[0]) for F in (at_rest, sliding)}) == 1 == len({int(phases_for("nut")[1].cells(F)[0])
+                                                                                for F in (at_rest, sliding)})
+    reached = fv([0, 0, TABLE + 0.021], [0, 0, TABLE + 0.021], 0.08, -1.0)
+    assert can.d.interface_cell() == int(can.cells(reached)[0])  # the hand at rest
+
+
 def test_transport_crossed_is_hand_y_above_centre_line():
     T = TransportDiscretizer()
     term = set(T.terminal_cells())
