@@ -286,6 +286,8 @@ class LiftDiscretizer:
         if self.use_grip_cmd:
             cols.append(F[:, CMD])
         if self.xy_speed_edges:
+            if F.shape[1] < 12:
+                raise ValueError("xy_speed_edges needs feature vectors with hand velocity (12 columns)")
             cols.append(np.linalg.norm(F[:, VEL][:, :2], axis=1))
         return np.stack(cols, axis=1)
 

@@ -71,6 +71,8 @@ def test_can_lift_sees_the_hands_xy_speed():
                                                                                 for F in (at_rest, sliding)})
     reached = fv([0, 0, TABLE + 0.021], [0, 0, TABLE + 0.021], 0.08, -1.0)
     assert can.d.interface_cell() == int(can.cells(reached)[0])  # the hand at rest
+    with pytest.raises(ValueError, match="hand velocity"):
+        can.cells(at_rest[:9])
 
 
 def test_transport_crossed_is_hand_y_above_centre_line():
