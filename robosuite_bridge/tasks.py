@@ -456,9 +456,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # ~0.37 m short of it: release prior box 6 cm.  Can and Nut carry ~0.35 m: with
             # horizon 40 the successful place phases took median 33 / 36 steps, max 40 (cut
             # off; seed 0, 25k-30k steps), horizon 60 (measured, see docs)
-            # Can: the release is committed (hold_open, as Nut's): traced, the moves after an
-            # ``open`` re-closed the grip over the bin and the can was never let go (round 7)
-            out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60, hold_open=True)
+            out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0)
                        if spec.name == "nut" else PlaceDiscretizer())

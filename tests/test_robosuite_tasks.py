@@ -458,12 +458,7 @@ def test_can_bins_and_nominal_priors():
     stack_place = phases_for("stack")[2]
     ctx = {}
     assert stack_place.command(OPEN, closed, ctx)[3] == -1.0
-    assert stack_place.command(0, opened, ctx)[3] == 1.0  # Stack: moves close the gripper
-    ctx = {}
-    can[3].start(closed, ctx)
-    assert can[3].command(OPEN, closed, ctx)[3] == -1.0 and can[3].command(0, closed, ctx)[3] == -1.0  # committed
-    assert not np.any(can[3].command(OPEN, drifted, ctx)[:3])  # Can's ``open`` holds no servo
-    ctx = {}
+    assert stack_place.command(0, opened, ctx)[3] == 1.0  # Stack, Can: moves close the gripper
     assert not np.any(stack_place.command(OPEN, drifted, ctx)[:3])  # and ``open`` commands no motion
     assert phases_for("can")[1].horizon == 40 and phases_for("stack")[1].horizon == 25
     for ph in (can[2], can[3]):
