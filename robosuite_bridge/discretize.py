@@ -44,6 +44,15 @@ W, CMD, TABLE = 6, 7, 8
 VEL = slice(9, 12)
 
 
+def hand_speed(F, dims: int, option: str) -> np.ndarray:
+    """||v|| of the first ``dims`` hand-velocity columns (3: speed, 2: xy speed) of each
+    feature row; a feature vector without them is a clear error naming ``option``."""
+    F = np.atleast_2d(F)
+    if F.shape[1] < VEL.stop:
+        raise ValueError(f"{option} needs feature vectors with hand velocity ({VEL.stop} columns)")
+    return np.linalg.norm(F[:, VEL][:, :dims], axis=1)
+
+
 @dataclass(frozen=True)
 class Grid:
     """Product of nonuniform 1-D bins; ``edges[i]`` are axis i's increasing interior edges."""
@@ -190,9 +199,7 @@ class ReachDiscretizer:
         F = np.atleast_2d(F)
         if not self.speed_edges:
             return self.offset(F)
-        if F.shape[1] < 12:
-            raise ValueError("speed_edges needs feature vectors with hand velocity (12 columns)")
-        return np.column_stack([self.offset(F), np.linalg.norm(F[:, VEL], axis=1)])
+        return np.column_stack([self.offset(F), hand_speed(F, 3, "speed_edges")])
 
     def cells(self, F) -> np.ndarray:
         return self.grid.cells(self.state(F))
@@ -286,9 +293,7 @@ class LiftDiscretizer:
         if self.use_grip_cmd:
             cols.append(F[:, CMD])
         if self.xy_speed_edges:
-            if F.shape[1] < 12:
-                raise ValueError("xy_speed_edges needs feature vectors with hand velocity (12 columns)")
-            cols.append(np.linalg.norm(F[:, VEL][:, :2], axis=1))
+            cols.append(hand_speed(F, 2, "xy_speed_edges"))
         return np.stack(cols, axis=1)
 
     def cells(self, F) -> np.ndarray:
