@@ -545,6 +545,31 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
                     exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward, stay=pessimism.stay)
 
 
+def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:
+    """The samples phase i's model is estimated from: ``data`` (``src`` None); another task's
+    samples re-indexed to phase i, which replace them (``src`` a TaskSamples: reuse); or
+    another task's samples added to them (``("add", s)``), or added only at the (cell,
+    action) pairs of phase i that ``data`` has not sampled (``("refine", s)``: recycle, the
+    task's own samples of a pair replace the source's)."""
+    if src is None:
+        return data
+    if not isinstance(src, tuple):
+        return src
+    mode, s = src
+    if mode == "refine":
+        def keys(d):
+            m = d.phase == i
+            return m, ph.cells(d.F[m]).astype(np.int64) * ph.n_actions + d.action[m]
+        m_s, k_s = keys(s)
+        _, k_own = keys(data)
+        keep = ~m_s
+        keep[m_s] = ~np.isin(k_s, k_own)
+        s = s.select(keep)
+    elif mode != "add":
+        raise ValueError(f"unknown source mode {mode!r} for phase {i}")
+    return TaskSamples.concat([s, data])
+
+
 def switch_cells(data: TaskSamples, i: int, phases) -> tuple[np.ndarray, np.ndarray]:
     """(goal cell of phase i, start cell of phase i+1) at every observed switch i -> i+1."""
     ph = data.phase
@@ -576,22 +601,13 @@ class TaskModels:
 
 def build_task_models(data: TaskSamples, phases, sources: dict | None = None,
                       max_denominator=10**6, pessimism: Pessimism = NO_PESSIMISM) -> TaskModels:
-    """Exact MDPs per phase; ``sources[i]`` replaces the samples of phase i (reuse: another
-    task's samples, already re-indexed to phase i) or is added to them (``("add", samples)``:
-    recycle)."""
+    """Exact MDPs per phase, from ``phase_data`` of each phase's source ``sources[i]``."""
     import catmdp
 
     sources = sources or {}
     ests, mdps = [], []
     for i, ph in enumerate(phases):
-        src = sources.get(i)
-        if src is None:
-            d = data
-        elif isinstance(src, tuple) and src[0] == "add":
-            d = TaskSamples.concat([src[1], data])
-        else:
-            d = src
-        e = phase_estimate(d, i, ph, max_denominator, pessimism)
+        e = phase_estimate(phase_data(data, sources.get(i), i, ph), i, ph, max_denominator, pessimism)
         ests.append(e)
         mdps.append(e.to_mdp())
     ifs = []
@@ -689,9 +705,7 @@ class PhaseExplorer:
         sources = sources or {}
         self.q: list[np.ndarray] = []
         for i, ph in enumerate(phases):
-            src = sources.get(i)
-            d = data if src is None else (TaskSamples.concat([src[1], data]) if isinstance(src, tuple) else src)
-            est = phase_estimate(d, i, ph)
+            est = phase_estimate(phase_data(data, sources.get(i), i, ph), i, ph)
             if isinstance(ph, ReachPhase):
                 prior = reach_prior(ph.d)
             elif nominal and hasattr(ph, "nominal_prior"):

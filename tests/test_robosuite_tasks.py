@@ -241,6 +241,16 @@ def test_reuse_sources_replace_and_recycle_adds(stack_data):
     rec = build_task_models(rest, phases, {1: ("add", half)})
     assert rec.ests[1].n.sum() == ref.ests[1].n.sum() + own.ests[1].n.sum()
     rec.check()
+    ref_ = build_task_models(rest, phases, {1: ("refine", half)})  # own pairs: own samples only
+    ref_.check()
+    n_of = lambda e: dict(zip(map(tuple, e.pairs), e.n))  # noqa: E731
+    got, mine, src = n_of(ref_.ests[1]), n_of(own.ests[1]), n_of(ref.ests[1])
+    assert set(got) == set(mine) | set(src)
+    assert set(mine) & set(src) and set(src) - set(mine)  # the fixture tests both branches
+    for pair, n in got.items():
+        assert n == mine.get(pair, src.get(pair))
+    with pytest.raises(ValueError, match="phase 1"):
+        build_task_models(rest, phases, {1: ("mix", half)})
 
 
 def test_can_chain_has_transport_and_four_components():
