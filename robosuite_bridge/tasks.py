@@ -401,6 +401,21 @@ class PlaceDiscretizer(_Phase):
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
     (xy, z) of the goal, -0.5 elsewhere."""
+    random_open_xy: float | None = None
+    """Exploration only: where set, the explorer's random draws (epsilon) include ``open``
+    only in cells whose centre is within this xy distance of the goal (``random_actions``).
+    Nut, where ``open`` commits the release (``hold_open``): in round 3's runs 24-59% of the
+    explore episodes' place phases first opened > 5 cm from the peg axis, and releases
+    beyond 5 cm succeeded 3% of the time (342 releases; docs/robosuite_study.md)."""
+
+    def random_actions(self):
+        """(cell, action) mask of the explorer's random draws, or None (every action)."""
+        if self.random_open_xy is None:
+            return None
+        n = self.grid.n_cells
+        mask = np.ones((n + 1, self.n_actions), dtype=bool)
+        mask[:n, -1] = np.abs(self.grid.center(np.arange(n))[:, :2]).max(axis=1) < self.random_open_xy
+        return mask
 
     def nominal_prior(self):
         """Exploration prior for unsampled pairs (the object moves with the hand: the offset
@@ -468,7 +483,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # off; seed 0, 25k-30k steps), horizon 60 (measured, see docs)
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
-                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0)
+                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
+                                        random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ValueError(p)
@@ -712,6 +728,7 @@ class PhaseExplorer:
         from .loop import explore_q, reach_prior
 
         self.phases, self.epsilon = phases, epsilon
+        self.random = [ph.random_actions() if hasattr(ph, "random_actions") else None for ph in phases]
         sources = sources or {}
         self.q: list[np.ndarray] = []
         for i, ph in enumerate(phases):
@@ -729,7 +746,11 @@ class PhaseExplorer:
         q = self.q[i][cell]
         eps = self.epsilon if epsilon is None else epsilon
         if rng is not None and rng.random() < eps:
-            return int(rng.integers(len(q)))
+            allowed = self.random[i]
+            if allowed is None:
+                return int(rng.integers(len(q)))
+            pick = np.flatnonzero(allowed[cell])
+            return int(pick[rng.integers(len(pick))])
         best = np.flatnonzero(q >= q.max() - 1e-12)
         return int(best[0]) if rng is None else int(rng.choice(best))
 

@@ -17,6 +17,7 @@ from robosuite_bridge.tasks import (
     TASKS,
     LiftPhase,
     Monolithic,
+    PhaseExplorer,
     PlaceDiscretizer,
     RaiseDiscretizer,
     TaskSamples,
@@ -598,3 +599,20 @@ def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypa
     assert got == [("stack", study.TASKS["stack"])]
     with pytest.raises(ValueError, match="stay"):  # before anything runs
         study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path), "--stay", "-1"])
+
+
+def test_nut_explorer_never_opens_at_random_far_from_the_goal():
+    """Nut's ``open`` commits the release: the explorer's random draws (epsilon = 1 here)
+    include it only within ``random_open_xy`` of the goal; Stack's include it everywhere."""
+    rng = np.random.default_rng(0)
+    for task, far_open in (("nut", False), ("stack", True)):
+        phases = phases_for(task)
+        place = phases[2]
+        ex = PhaseExplorer(TaskSamples.empty(), phases, epsilon=1.0)
+        OPEN = place.n_actions - 1
+        far = int(place.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, 1.0, goal=(0.2, 0.0, 1.0)))[0])
+        near = int(place.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, 1.0, goal=(0.0, 0.0, 1.0)))[0])
+        at_far = {ex.act(2, far, rng) for _ in range(400)}
+        at_near = {ex.act(2, near, rng) for _ in range(400)}
+        assert at_near == set(range(place.n_actions))
+        assert (OPEN in at_far) == far_open and len(at_far - {OPEN}) == OPEN
