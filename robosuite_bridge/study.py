@@ -8,8 +8,9 @@ Methods (see docs/robosuite_study.md):
 - ``reuse`` (stack, can): the reach and lift models come from Lift samples (``--lift-samples``),
   only the later phases' samples are used to build models; all simulator steps are still
   counted on the x-axis (``train_steps``), the new-phase steps separately (``sampled_steps``).
-- ``recycle`` (can): reach reused; the lift model is the can's samples plus the block's lift samples
-  at the pairs the can has not sampled (``tasks.phase_data``, ``refine``).
+- ``recycle`` (can): the reach and lift models are the can's samples plus the block's (Lift's)
+  at the pairs the can has not sampled (``tasks.phase_data``, ``refine``): fine-tuned, as the
+  paper's recycling, not frozen.
 
 Resumable: every episode is written atomically to ``OUT/<task>/<method>/seed_K/episodes/``
 as it ends, every checkpoint to ``curve.csv``; running the same command again continues
@@ -81,7 +82,7 @@ def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict,
     if method == "recycle":
         if task != "can":
             raise ValueError("recycle is defined for can (the block's lift model refined with can samples)")
-        return {0: lift, 1: ("refine", lift)}, (0,)
+        return {0: ("refine", lift), 1: ("refine", lift)}, ()
     raise ValueError(method)
 
 

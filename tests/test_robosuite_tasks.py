@@ -314,6 +314,8 @@ def test_study_run_on_fake_env_writes_curves(tmp_path):
         assert len(fh.readlines()) == 1 + len(got)
     with pytest.raises(ValueError):
         study.sources_for("recycle", "stack", lift)
+    src, frozen = study.sources_for("recycle", "can", lift)  # reach and lift fine-tuned, none frozen
+    assert frozen == () and all(src[i][0] == "refine" and src[i][1] is lift for i in (0, 1)) and len(src) == 2
 
 
 def test_study_resumes_a_killed_run_to_the_same_result(tmp_path):
