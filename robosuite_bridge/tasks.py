@@ -420,7 +420,13 @@ class PlaceDiscretizer(_Phase):
     def nominal_prior(self):
         """Exploration prior for unsampled pairs (the object moves with the hand: the offset
         moves by ``nominal_gain`` x command from the cell centre, distance reward; ``open``
-        see ``release_box``), as ``loop.Explorer``'s reach prior."""
+        see ``release_box``), as ``loop.Explorer``'s reach prior.  With ``hold_open`` the
+        moves of a released cell (gripper command below 0, or the fingers in the widest
+        width bin) keep the gripper opening and carry nothing: they stay, reward 0.  Nut,
+        before (traced on seed 3 of the round-3 runs): the prior moved the released nut to
+        the goal, valued the released cells' moves ~7, and the explorer opened the gripper
+        7-10 cm short of the peg (``open`` sampled 120 times there, never a success; 48 of
+        the 107 exploit episodes of the second half released > 15 mm from the axis)."""
         n, nA = self.grid.n_cells, self.n_actions
         c = self.grid.center(np.arange(n))
         x = np.repeat(c[:, None, :], nA, axis=1)  # (cell, action, axis)
@@ -433,6 +439,10 @@ class PlaceDiscretizer(_Phase):
         still = ~np.any(self.moves[:, :3], axis=1)  # ``open``
         c2[:n, still] = np.where(near, self.done_cell, np.arange(n))[:, None]
         rew[:n, still] = np.where(near, self.task_reward, -0.5)[:, None]
+        if self.hold_open:
+            free = (c[:, 4] < 0) | (c[:, 3] > self.edges_w[-1])  # released: the moves carry nothing
+            c2[:n][np.ix_(free, ~still)] = np.flatnonzero(free)[:, None]
+            rew[:n][np.ix_(free, ~still)] = 0.0
         return ("nominal", c2, rew)
 
 

@@ -484,6 +484,18 @@ def test_can_bins_and_nominal_priors():
     assert rew[at_goal, 12] == 10.0 and c2[at_goal, 12] == P.done_cell  # open at the goal: done (absorbing)
     assert P.terminal_cells() == (P.done_cell,) and P.done_cell == P.n_cells - 1
     assert rew[0, 12] == -0.5
+    # Nut (hold_open): in a released cell the moves carry nothing; holding, they carry the nut
+    _, c2n, rewn = nut_place.nominal_prior()
+    far = dict(goal=(0.03, 0.0, 1.0))  # 3 cm short in x
+    held = int(nut_place.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, 1.0, **far))[0])
+    freed = int(nut_place.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, -1.0, **far))[0])
+    wide = int(nut_place.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.08, 0.5, **far))[0])
+    assert held != freed != wide
+    assert c2n[held, 0] != held and rewn[held, 0] > 0  # +x towards the goal, closer
+    for cell in (freed, wide):
+        assert np.all(c2n[cell, :OPEN] == cell) and np.all(rewn[cell, :OPEN] == 0.0)
+    can_freed = int(P.cells(fv([0, 0, 1.0], [0.0, 0.0, 1.0], 0.05, -1.0, **far))[0])
+    assert c2[can_freed, 0] != can_freed  # Can (moves re-close the grip): as before
 
 
 def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monkeypatch):
