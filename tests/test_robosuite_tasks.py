@@ -228,7 +228,7 @@ def test_pessimism_rejects_bad_bounds():
         estimate([0], [0], [0], [0.0], 1, 1, stay=-2)
 
 
-def test_reuse_sources_replace_and_recycle_adds(stack_data):
+def test_reuse_sources_replace_and_recycle_adds_or_refines(stack_data):
     phases = phases_for("stack")
     half = stack_data.select(stack_data.episode < 20)
     rest = stack_data.select(stack_data.episode >= 20)
