@@ -60,6 +60,11 @@ class FileFormatError(CatMDPError, ValueError):
     """A file is missing, corrupt, truncated, or not of the expected format."""
 
 
+class ConfigurationError(CatMDPError, ValueError):
+    """An option, mode, method, phase or discretizer setting is not one the code supports,
+    or data do not match it (the robosuite bridge's bad input; names the offending value)."""
+
+
 @dataclass(frozen=True)
 class Violation:
     """One failed condition of a morphism at one source action (or state)."""

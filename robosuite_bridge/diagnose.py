@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from catmdp.errors import ConfigurationError
+
 from .discretize import CMD, HAND, W
 from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
@@ -19,7 +21,7 @@ def release_offsets(data: TaskSamples, phases) -> tuple[np.ndarray, np.ndarray]:
     (dx, dy, dz) before its first ``open``, and whether the episode succeeded."""
     P = phases[-1]
     if not isinstance(P, PlaceDiscretizer):
-        raise ValueError(f"release offsets need a place phase last, not {P.name}")
+        raise ConfigurationError(f"release offsets need a place phase last, not {P.name}")
     still = np.flatnonzero(~np.any(P.moves[:, :3], axis=1))  # ``open``: no hand motion
     m = (data.phase == len(phases) - 1) & np.isin(data.action, still)
     first_ep, first = np.unique(data.episode[m], return_index=True)

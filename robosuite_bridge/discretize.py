@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from catmdp.errors import ConfigurationError
+
 __all__ = ["FEATURES", "Grid", "LiftDiscretizer", "ReachDiscretizer", "feature_index"]
 
 FEATURES = ("hand_x", "hand_y", "hand_z", "cube_x", "cube_y", "cube_z", "width", "grip_cmd", "table_z",
@@ -49,7 +51,7 @@ def hand_speed(F, dims: int, option: str) -> np.ndarray:
     feature row; a feature vector without them is a clear error naming ``option``."""
     F = np.atleast_2d(F)
     if F.shape[1] < VEL.stop:
-        raise ValueError(f"{option} needs feature vectors with hand velocity ({VEL.stop} columns)")
+        raise ConfigurationError(f"{option} needs feature vectors with hand velocity ({VEL.stop} columns)")
     return np.linalg.norm(F[:, VEL][:, :dims], axis=1)
 
 
@@ -63,9 +65,9 @@ class Grid:
     def __post_init__(self):
         for i, e in enumerate(self.edges):
             if any(b <= a for a, b in zip(e, e[1:])):
-                raise ValueError(f"axis {i}: edges must be strictly increasing, got {e}")
+                raise ConfigurationError(f"axis {i}: edges must be strictly increasing, got {e}")
         if self.names and len(self.names) != len(self.edges):
-            raise ValueError("one name per axis")
+            raise ConfigurationError(f"one name per axis: {len(self.names)} names for {len(self.edges)} axes")
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -79,7 +81,7 @@ class Grid:
         """Per-axis bin indices, shape (n, n_axes), for points X of shape (n, n_axes)."""
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         if X.shape[1] != len(self.edges):
-            raise ValueError(f"points have {X.shape[1]} coordinates, grid has {len(self.edges)} axes")
+            raise ConfigurationError(f"points have {X.shape[1]} coordinates, grid has {len(self.edges)} axes")
         return np.stack([np.searchsorted(np.asarray(e, dtype=np.float64), X[:, i], side="right")
                          for i, e in enumerate(self.edges)], axis=1).astype(np.int64)
 

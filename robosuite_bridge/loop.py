@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from catmdp.errors import ConfigurationError
+
 from .discretize import LiftDiscretizer, ReachDiscretizer
 from .model import build_models, estimates, solve
 from .samples import EpisodeSamples, SampleStore, atomic_write_bytes
@@ -209,7 +211,7 @@ def run_seed(seed: int, steps: int, out_dir, cfg: StudyConfig = StudyConfig(), p
         bad += sorted(k for k in set(meta["config"]) - set(oc)
                       if k in LEGACY and meta["config"][k] != LEGACY[k])
         if bad or old.get("seed") != seed:
-            raise ValueError(f"{root}: stored samples were made with another configuration ({bad})")
+            raise ConfigurationError(f"{root}: stored samples were made with another configuration ({bad})")
     store.write_meta(meta)
     own_env = env is None
     if own_env:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from catmdp import MDP, Morphism
+from catmdp.errors import ConfigurationError
 
 from .discretize import LiftDiscretizer, ReachDiscretizer
 from .samples import EpisodeSamples, Estimate, estimate
@@ -60,7 +61,7 @@ def estimates(data: EpisodeSamples, reach: ReachDiscretizer, lift: LiftDiscretiz
       which the "sample" rewards of a coarse cell can suggest; see docs).
     """
     if reward_mode not in ("sample", "potential"):
-        raise ValueError(f"reward_mode must be 'sample' or 'potential', got {reward_mode!r}")
+        raise ConfigurationError(f"reward_mode must be 'sample' or 'potential', got {reward_mode!r}")
     r = data.phase == 0
     l_ = data.phase == 1
     Fr, F2r, Fl, F2l = data.F[r], data.F2[r], data.F[l_], data.F2[l_]
@@ -181,7 +182,7 @@ def solve(models: Models, gamma: float = 0.95, tol: float = 1e-8, mode: str = "c
         V[np.asarray(leg_l.f)] = Vl  # the glued state takes lift's value (its owner)
         solver = f"stitched({solver})"
     else:
-        raise ValueError(f"mode must be 'composite' or 'stitched', got {mode!r}")
+        raise ConfigurationError(f"mode must be 'composite' or 'stitched', got {mode!r}")
     leg_r, leg_l = comp.legs
     tr, vr = _pullback(leg_r, models.est_reach, policy, V, models.reach.n_states)
     tl, vl = _pullback(leg_l, models.est_lift, policy, V, models.lift.n_states)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from catmdp.errors import ConfigurationError
 from catmdp.io import atomic_write_bytes
 
 __all__ = ["NO_PESSIMISM", "Estimate", "EpisodeSamples", "Pessimism", "SampleStore", "atomic_write_bytes", "estimate"]
@@ -170,9 +171,9 @@ class Pessimism:
 
     def __post_init__(self):
         if not (np.isfinite(self.reward) and self.reward >= 0):
-            raise ValueError(f"Pessimism.reward must be a finite number >= 0, got {self.reward!r}")
+            raise ConfigurationError(f"Pessimism.reward must be a finite number >= 0, got {self.reward!r}")
         if isinstance(self.stay, bool) or not isinstance(self.stay, (int, np.integer)) or self.stay < 0:
-            raise ValueError(f"Pessimism.stay must be an integer >= 0, got {self.stay!r}")
+            raise ConfigurationError(f"Pessimism.stay must be an integer >= 0, got {self.stay!r}")
 
 
 NO_PESSIMISM = Pessimism()

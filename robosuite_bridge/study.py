@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from catmdp.errors import ConfigurationError
+
 from .samples import NO_PESSIMISM, Pessimism, atomic_write_bytes
 from .tasks import (
     TASKS,
@@ -74,16 +76,16 @@ def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict,
     if method in ("compositional", "baseline"):
         return {}, ()
     if lift is None:
-        raise ValueError(f"{method} needs Lift samples (--lift-samples)")
+        raise ConfigurationError(f"{method} needs Lift samples (--lift-samples)")
     if method == "reuse":
         if task not in ("stack", "can"):
-            raise ValueError("reuse is defined for stack and can (reach and lift from Lift)")
+            raise ConfigurationError(f"reuse is defined for stack and can (reach and lift from Lift), not {task!r}")
         return {0: lift, 1: lift}, (0, 1)
     if method == "recycle":
         if task != "can":
-            raise ValueError("recycle is defined for can (the block's lift model refined with can samples)")
+            raise ConfigurationError(f"recycle is defined for can (the block's reach and lift refined with can samples), not {task!r}")
         return {0: ("refine", lift), 1: ("refine", lift)}, ()
-    raise ValueError(method)
+    raise ConfigurationError(f"unknown method {method!r} (compositional, baseline, reuse, recycle)")
 
 
 def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: int, eval_episodes: int,

@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from catmdp.errors import ConfigurationError
+
 from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W
 from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
@@ -487,7 +489,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                         random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
-            raise ValueError(p)
+            raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
     return tuple(out)
 
 
@@ -592,7 +594,7 @@ def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:
         keep[m_s] = ~np.isin(k_s, k_own)
         s = s.select(keep)
     elif mode != "add":
-        raise ValueError(f"unknown source mode {mode!r} for phase {i}")
+        raise ConfigurationError(f"unknown source mode {mode!r} for phase {i}")
     return TaskSamples.concat([s, data])
 
 
@@ -701,7 +703,7 @@ def solve_task(models: TaskModels, gamma=0.95, mode="composite", report=False) -
         for leg, v in zip(comp.legs, Vs):
             V[np.asarray(leg.f)] = v
     else:
-        raise ValueError(mode)
+        raise ConfigurationError(f"mode must be 'composite' or 'stitched', got {mode!r}")
     tables, values = [], []
     for leg, e, M in zip(comp.legs, models.ests, models.mdps):
         t, v = _pull(leg, e, pol, V, M.n_states)

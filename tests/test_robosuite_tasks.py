@@ -618,3 +618,33 @@ def test_nut_explorer_never_opens_at_random_far_from_the_goal():
         at_near = {ex.act(2, near, rng) for _ in range(400)}
         assert at_near == set(range(place.n_actions))
         assert (OPEN in at_far) == far_open and len(at_far - {OPEN}) == OPEN
+
+
+def test_the_bridge_raises_only_typed_errors_that_name_the_bad_value():
+    """Every ``raise`` of the bridge is a ``catmdp.errors`` type (one module of typed
+    errors), and bad settings name the offending value."""
+    import ast
+    import pathlib
+
+    from catmdp.errors import CatMDPError, ConfigurationError
+    from robosuite_bridge import study
+    from robosuite_bridge.discretize import Grid
+
+    root = pathlib.Path(study.__file__).parent
+    untyped = []
+    for f in sorted(root.glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                name = getattr(exc, "id", getattr(exc, "attr", ""))
+                if name.endswith(("ValueError", "TypeError", "KeyError", "RuntimeError")):
+                    untyped.append(f"{f.name}:{node.lineno}")
+    assert not untyped
+    assert issubclass(ConfigurationError, CatMDPError) and issubclass(ConfigurationError, ValueError)
+    for bad, match in ((lambda: study.sources_for("shuffle", "can", TaskSamples.empty()), "'shuffle'"),
+                       (lambda: study.sources_for("recycle", "nut", TaskSamples.empty()), "'nut'"),
+                       (lambda: Grid(((0.0, 1.0),), ("a", "b")), "2 names for 1 axes"),
+                       (lambda: Grid(((1.0, 0.0),)), r"axis 0"),
+                       (lambda: build_task_models(TaskSamples.empty(), phases_for("stack"), {1: ("mix", None)}), "'mix'")):
+        with pytest.raises(ConfigurationError, match=match):
+            bad()
