@@ -598,6 +598,11 @@ def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:
     return TaskSamples.concat([s, data])
 
 
+def source_samples(src) -> TaskSamples | None:
+    """The other task's samples of a ``phase_data`` source (None, samples, or (mode, samples))."""
+    return src[1] if isinstance(src, tuple) else src
+
+
 def switch_cells(data: TaskSamples, i: int, phases) -> tuple[np.ndarray, np.ndarray]:
     """(goal cell of phase i, start cell of phase i+1) at every observed switch i -> i+1."""
     ph = data.phase
@@ -645,8 +650,7 @@ def build_task_models(data: TaskSamples, phases, sources: dict | None = None,
         N = inc.source
         if N.n_actions:
             raise AssertionError(f"phase {i}: goal cells must be terminal")
-        gc, sc = switch_cells(TaskSamples.concat([sources.get(i + 1) if not isinstance(sources.get(i + 1), tuple)
-                                                  else sources[i + 1][1], data]), i, phases)
+        gc, sc = switch_cells(TaskSamples.concat([source_samples(sources.get(i + 1)), data]), i, phases)
         f = _modal_map(np.asarray(inc.f), gc, sc, phases[i + 1])
         ifs.append((inc, catmdp.Morphism(N, mdps[i + 1], f, np.zeros(0, dtype=np.int64))))
     return TaskModels(tuple(phases), mdps, ests, ifs)
