@@ -352,7 +352,6 @@ class PlaceDiscretizer(_Phase):
 
     def start(self, F, ctx):
         ctx.pop("release_at", None)
-        ctx.pop("release_z", None)
 
     def command(self, a, F, ctx):
         """Action a's command.  ``open`` (no move): with ``release_hold_gain`` > 0 the hand is
@@ -362,17 +361,12 @@ class PlaceDiscretizer(_Phase):
         F = np.asarray(F)
         if not np.any(m[:3]):
             at = ctx.setdefault("release_at", self.release_point(F))
-            z0 = ctx.setdefault("release_z", F[HAND][2])
             if self.release_hold_gain > 0:
-                err = at - F[HAND]
-                if np.hypot(err[0], err[1]) > self.release_descend_xy:
-                    err[2] = z0 - F[HAND][2]
-                m[:3] = np.clip(self.release_hold_gain * err / 0.05, -1.0, 1.0)
+                m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
         elif self.hold_open and "release_at" in ctx:
             m[3] = -1.0
         else:
             ctx.pop("release_at", None)
-            ctx.pop("release_z", None)
         return m
 
     def reward(self, F, F2, succ2):
@@ -408,9 +402,6 @@ class PlaceDiscretizer(_Phase):
     release_target: tuple[float, float, float] | None = None
     """With ``release_hold_gain``: ``open`` servos the hand to where it puts the object at
     this offset from the goal (as at the first ``open``), instead of holding where it opened."""
-    release_descend_xy: float = np.inf
-    """With ``release_target``: the hand holds the height of the first ``open`` until the
-    xy error is below this (descend only once over the target)."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -506,7 +497,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        release_target=(0.0, 0.0, -0.11), release_descend_xy=0.003, random_open_xy=0.05)
+                                        release_target=(0.0, 0.0, -0.11), random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
