@@ -497,7 +497,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        release_target=(0.0, 0.0, -0.11), random_open_xy=0.05)
+                                        release_target=(0.0, 0.0, 0.02), random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
