@@ -467,10 +467,6 @@ default +-0.10 edges every place step ran inside one outer bin and ``open`` was 
 there (measured: 0 successes in 181 episodes, see docs)."""
 
 
-CMD_STEPS = tuple(np.round(np.arange(-0.9, 0.91, 0.2), 1))
-"""Gripper-command edges between the command's 0.2 steps: one bin per value."""
-
-
 def phases_for(task: str | TaskSpec, **over) -> tuple:
     """The phase objects of a task (defaults; ``over[name]`` replaces one)."""
     spec = TASKS[task] if isinstance(task, str) else task
@@ -485,9 +481,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
                                                   LiftDiscretizer().edges_zo, raise_height=h,
                                                   # Can: a hand still moving pushes the can (fix 17)
-                                                  xy_speed_edges=(0.06,) if spec.name == "can" else (),
-                                                  edges_cmd=CMD_STEPS if spec.name == "can" else
-                                                  LiftDiscretizer().edges_cmd),
+                                                  xy_speed_edges=(0.06,) if spec.name == "can" else ()),
                                  last=(i == len(spec.phases) - 1),
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:
