@@ -259,13 +259,27 @@ def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
             "fallback_steps": nfb[0], "forward_moving": "", "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
 
 
+def checkpoint_samples(root, upto: int) -> TaskSamples:
+    """The samples a run's model was built from at its last checkpoint of at most ``upto``
+    training steps (the episodes counted in that ``curve.csv`` row)."""
+    eps, rows = resume(root)
+    rows = [r for r in rows if r["train_steps"] <= upto]
+    if not rows:
+        raise FileNotFoundError(f"{root}: no checkpoint at or below {upto} steps")
+    data = TaskSamples.concat(eps[:rows[-1]["episodes"]])
+    if len(data) != rows[-1]["train_steps"]:
+        raise ConfigurationError(f"{root}: checkpoint {rows[-1]['train_steps']} has {len(data)} samples in its episodes")
+    return data
+
+
 def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
-            log=print, env_for=TaskEnv, placements=HELDOUT) -> list[dict]:
+            log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None) -> list[dict]:
     """Run the final model of each finished compositional run ``OUT/<task>/compositional/
-    seed_K`` (its ``samples.npz``) on ``n_eps`` placements ``[placements[0], placements[1]
-    + j]`` (default ``HELDOUT``); rows also written to ``OUT/<task>/compositional/`` under
-    ``heldout_name`` (``heldout.csv`` for the task's own settings: a variant never
-    overwrites it)."""
+    seed_K`` (its ``samples.npz``; with ``upto``, the model of its last checkpoint at or
+    below ``upto`` steps: ``checkpoint_samples``) on ``n_eps`` placements ``[placements[0],
+    placements[1] + j]`` (default ``HELDOUT``); rows also written to
+    ``OUT/<task>/compositional/`` under ``heldout_name`` (``heldout.csv`` for the task's own
+    settings and the final models: a variant never overwrites it)."""
     spec = spec or TASKS[task]
     phases = phases_for(task)
     base = Path(out) / task / "compositional"
@@ -274,7 +288,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         path = base / f"seed_{seed}" / "samples.npz"
         if not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
-        data = TaskSamples.load(path)
+        data = TaskSamples.load(path) if upto is None else checkpoint_samples(path.parent, upto)
         env = env_for(task, seed)
         try:
             r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.pessimism, placements=placements)
@@ -283,17 +297,18 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         r.update(task=task, method="compositional", seed=seed, train_steps=len(data), sampled_steps=len(data))
         log(f"[{task}/heldout/seed {seed}] {len(data)} samples: success {r['success_rate']:.2f} {r['outcomes']}")
         rows.append(r)
-    _write(base / heldout_name(task, spec, placements), rows)
+    _write(base / heldout_name(task, spec, placements, upto), rows)
     return rows
 
 
-def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT) -> str:
-    """``heldout.csv``, with a suffix for each setting that differs from ``TASKS[task]`` and
-    the held-out placements: ``heldout_p3_stay2_at0-1000000.csv``."""
+def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None = None) -> str:
+    """``heldout.csv``, with a suffix for each setting that differs from ``TASKS[task]``, the
+    held-out placements and the final model: ``heldout_p3_stay2_at0-1000000_upto25000.csv``."""
     d = TASKS[task]
     parts = ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
         ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
-        ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else [])
+        ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
+        ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"
 
 
@@ -466,6 +481,8 @@ def main(argv=None) -> int:
     ap.add_argument("--placements", default=None, metavar="S,B",
                     help="with --heldout: placements [S, B + j] instead of the held-out [7, 2000000 + j] "
                          "(e.g. another seed's evaluation placements S,1000000)")
+    ap.add_argument("--upto", type=int, default=None, metavar="STEPS",
+                    help="with --heldout: the model of each run's last checkpoint at or below STEPS, not its final one")
     ap.add_argument("--summary", action="store_true",
                     help="run nothing: print the table of OUT's curves of TASKS x METHODS against the authors' "
                          "(also OUT/summary.md) and write OUT/curves.csv (every curve of OUT) and the tasks' figures")
@@ -483,7 +500,8 @@ def main(argv=None) -> int:
     if a.heldout:
         at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
         for t in tasks:
-            rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t], placements=at)
+            rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t], placements=at,
+                           upto=a.upto)
             wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
             print(f"{t}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0
