@@ -2,6 +2,8 @@
 
     # the last phase's release offset against success, over the samples of every seed
     python benchmarks/robosuite_diagnose.py release --out DIR --task nut --seeds 5
+    # ... and where the failed releases within 15 mm of the axis ended (the object's final dz)
+    python benchmarks/robosuite_diagnose.py release --out DIR --task nut --seeds 5 --ends 0.015
     # the final model's failing evaluation episodes, the last steps of one phase
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py trace --out DIR --task can \
         --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20]
@@ -19,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from robosuite_bridge.diagnose import release_offsets, release_table, trace_failures  # noqa: E402
+from robosuite_bridge.diagnose import release_ends, release_offsets, release_table, trace_failures  # noqa: E402
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
@@ -38,6 +40,9 @@ def main(argv=None) -> int:
     ap.add_argument("--radii", default=None, metavar="R1,R2,...",
                     help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05)")
     ap.add_argument("--by-height", choices=("on", "off"), default="on", help="release: split each radius bin by dz")
+    ap.add_argument("--ends", type=float, default=None, metavar="R",
+                    help="release: also count the failed episodes released within R (m) of the goal axis by the "
+                         "object's dz to the goal after their last place step")
     a = ap.parse_args(argv)
     phases = phases_for(a.task)
     runs = Path(a.out) / a.task / "compositional"
@@ -60,6 +65,14 @@ def main(argv=None) -> int:
         for r in release_table(off, ok, **bins):
             print(f"  r [{r['r_lo']:g}, {r['r_hi']:g}) dz [{r['dz_lo']:g}, {r['dz_hi']:g}): "
                   f"n={r['n']:4d} success {r['success']:.2f}")
+        if a.ends is not None:
+            end = np.concatenate([release_ends(samples(s), phases) for s in range(a.seed0, a.seed0 + a.seeds)])
+            bad = ~ok & (np.hypot(off[:, 0], off[:, 1]) < a.ends)
+            edges = (-np.inf, -0.06, -0.03, -0.01, 0.01, np.inf)
+            n = np.bincount(np.digitize(end[bad, 2], edges[1:-1]), minlength=len(edges) - 1)
+            print(f"{int(bad.sum())} failed episodes released within {a.ends:g} of the axis, by their final dz:")
+            for lo, hi, k in zip(edges[:-1], edges[1:], n):
+                print(f"  dz [{lo:g}, {hi:g}): {k}")
         return 0
     from robosuite_bridge.tasks import TaskEnv
 

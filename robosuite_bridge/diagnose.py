@@ -13,21 +13,38 @@ from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
 from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
 
-__all__ = ["release_offsets", "release_table", "trace_failures"]
+__all__ = ["release_ends", "release_offsets", "release_table", "trace_failures"]
+
+
+def _released(data: TaskSamples, phases):
+    """The place phase, its sample mask, and the first ``open`` sample of each episode that
+    commanded one (indices into ``data``, by increasing episode)."""
+    P = phases[-1]
+    if not isinstance(P, PlaceDiscretizer):
+        raise ConfigurationError(f"release offsets need a place phase last, not {P.name}")
+    still = np.flatnonzero(~np.any(P.moves[:, :3], axis=1))  # ``open``: no hand motion
+    place = data.phase == len(phases) - 1
+    m = place & np.isin(data.action, still)
+    _, first = np.unique(data.episode[m], return_index=True)
+    return P, place, np.flatnonzero(m)[first]
 
 
 def release_offsets(data: TaskSamples, phases) -> tuple[np.ndarray, np.ndarray]:
     """Per episode whose last (place) phase commanded ``open``: the object - goal offset
     (dx, dy, dz) before its first ``open``, and whether the episode succeeded."""
-    P = phases[-1]
-    if not isinstance(P, PlaceDiscretizer):
-        raise ConfigurationError(f"release offsets need a place phase last, not {P.name}")
-    still = np.flatnonzero(~np.any(P.moves[:, :3], axis=1))  # ``open``: no hand motion
-    m = (data.phase == len(phases) - 1) & np.isin(data.action, still)
-    first_ep, first = np.unique(data.episode[m], return_index=True)
+    P, _, first = _released(data, phases)
     eps, inv = np.unique(data.episode, return_inverse=True)
     won = np.bincount(inv.ravel(), weights=data.success, minlength=len(eps)) > 0
-    return P.offset(data.F[np.flatnonzero(m)[first]]), won[np.searchsorted(eps, first_ep)]
+    return P.offset(data.F[first]), won[np.searchsorted(eps, data.episode[first])]
+
+
+def release_ends(data: TaskSamples, phases) -> np.ndarray:
+    """The object - goal offset after the last place step of the episodes of
+    ``release_offsets`` (same order): where a released object ended up."""
+    P, place, first = _released(data, phases)
+    idx = np.flatnonzero(place)[::-1]
+    eps, last = np.unique(data.episode[idx], return_index=True)  # the last place sample of each
+    return P.offset(data.F2[idx[last][np.searchsorted(eps, data.episode[first])]])
 
 
 def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.05, np.inf),

@@ -551,7 +551,7 @@ def test_heldout_upto_runs_the_model_of_an_earlier_checkpoint(tmp_path, monkeypa
 
 
 def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
-    from robosuite_bridge.diagnose import release_offsets, release_table
+    from robosuite_bridge.diagnose import release_ends, release_offsets, release_table
 
     phases = phases_for("stack")
     OPEN = phases[2].n_actions - 1
@@ -566,6 +566,8 @@ def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
                     np.array([r[4] for r in rows]), np.array([r[0] for r in rows], np.int64))
     off, ok = release_offsets(d, phases)
     assert np.allclose(off, [[0.004, 0, 0], [0, 0.012, 0.02]]) and ok.tolist() == [True, False]
+    # where each ended: the offset after its last place step (F2 = F here)
+    assert np.allclose(release_ends(d, phases), [[0.04, 0, 0], [0, 0.012, 0.02]])
     table = release_table(off, ok)
     assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
 
@@ -603,6 +605,13 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith(f"stack: {n} episodes with an open") and n > 0
     assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == n
+    assert main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--by-height", "off",
+                 "--ends", "1.0"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    k = next(i for i, line in enumerate(out) if "failed episodes released within 1" in line)
+    failed = int(out[k].split()[0])
+    assert failed == n - int(out[0].split(", ")[1].split()[0])  # every failure is within 1 m
+    assert sum(int(line.rsplit(": ", 1)[1]) for line in out[k + 1:]) == failed and len(out[k + 1:]) == 5
     with pytest.raises(SystemExit, match="seed_2.*no finished compositional run of stack seed 2"):
         main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "3"])
     with pytest.raises(ValueError, match="place phase last, not lift"):
