@@ -399,9 +399,9 @@ class PlaceDiscretizer(_Phase):
     """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
     in z, measured on seed 4's 30k samples)."""
-    release_target: tuple[float, float, float] | None = None
-    """With ``release_hold_gain``: ``open`` servos the hand to where it puts the object at
-    this offset from the goal (as at the first ``open``), instead of holding where it opened."""
+    release_center: bool = False
+    """With ``release_hold_gain``: the hand is servoed to where it puts the object over the
+    goal (xy) at the height of the first ``open``, instead of holding where it opened."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -414,11 +414,11 @@ class PlaceDiscretizer(_Phase):
     beyond 5 cm succeeded 3% of the time (342 releases; docs/robosuite_study.md)."""
 
     def release_point(self, F):
-        """Where ``open`` holds the hand: the hand at the first ``open``, moved by
-        ``release_target`` - the object's offset from the goal when set."""
+        """Where ``open`` holds the hand: the hand at the first ``open``, moved by the object's
+        xy offset from the goal when ``release_center``."""
         at = np.asarray(F)[HAND].copy()
-        if self.release_target is not None:
-            at += np.asarray(self.release_target) - self.offset(F)[0]
+        if self.release_center:
+            at[:2] -= self.offset(F)[0, :2]
         return at
 
     def random_actions(self):
@@ -497,7 +497,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        release_target=(0.0, 0.0, 0.02), random_open_xy=0.05)
+                                        release_center=True, random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
