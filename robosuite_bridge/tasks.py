@@ -360,7 +360,7 @@ class PlaceDiscretizer(_Phase):
         m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
-            at = ctx.setdefault("release_at", self.release_point(F))
+            at = ctx.setdefault("release_at", F[HAND].copy())
             if self.release_hold_gain > 0:
                 m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
         elif self.hold_open and "release_at" in ctx:
@@ -399,9 +399,6 @@ class PlaceDiscretizer(_Phase):
     """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
     in z, measured on seed 4's 30k samples)."""
-    release_center: bool = False
-    """With ``release_hold_gain``: the hand is servoed to where it puts the object over the
-    goal (xy) at the height of the first ``open``, instead of holding where it opened."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -412,14 +409,6 @@ class PlaceDiscretizer(_Phase):
     Nut, where ``open`` commits the release (``hold_open``): in round 3's runs 24-59% of the
     explore episodes' place phases first opened > 5 cm from the peg axis, and releases
     beyond 5 cm succeeded 3% of the time (342 releases; docs/robosuite_study.md)."""
-
-    def release_point(self, F):
-        """Where ``open`` holds the hand: the hand at the first ``open``, moved by the object's
-        xy offset from the goal when ``release_center``."""
-        at = np.asarray(F)[HAND].copy()
-        if self.release_center:
-            at[:2] -= self.offset(F)[0, :2]
-        return at
 
     def random_actions(self):
         """(cell, action) mask of the explorer's random draws, or None (every action)."""
@@ -497,7 +486,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        release_center=True, random_open_xy=0.05)
+                                        random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
