@@ -259,24 +259,21 @@ def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
             "fallback_steps": nfb[0], "forward_moving": "", "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
 
 
-def checkpoint_samples(root, upto: int) -> TaskSamples:
-    """The samples a run's model was built from at its last checkpoint of at most ``upto``
-    training steps (the episodes counted in that ``curve.csv`` row)."""
-    eps, rows = resume(root)
-    rows = [r for r in rows if r["train_steps"] <= upto]
-    if not rows:
-        raise FileNotFoundError(f"{root}: no checkpoint at or below {upto} steps")
-    data = TaskSamples.concat(eps[:rows[-1]["episodes"]])
-    if len(data) != rows[-1]["train_steps"]:
-        raise ConfigurationError(f"{root}: checkpoint {rows[-1]['train_steps']} has {len(data)} samples in its episodes")
-    return data
+def first_steps(root, upto: int) -> TaskSamples:
+    """The samples of a run's whole episodes within its first ``upto`` training steps: the
+    model it had after that budget (a checkpoint's model when ``upto`` is its step count)."""
+    eps, _ = resume(root)
+    ends = np.cumsum([len(e) for e in eps])
+    if not len(ends) or ends[-1] < upto:
+        raise ConfigurationError(f"{root}: {int(ends[-1]) if len(ends) else 0} training steps, fewer than {upto}")
+    return TaskSamples.concat(eps[:int(np.searchsorted(ends, upto, side="right"))])
 
 
 def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
             log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None) -> list[dict]:
     """Run the final model of each finished compositional run ``OUT/<task>/compositional/
-    seed_K`` (its ``samples.npz``; with ``upto``, the model of its last checkpoint at or
-    below ``upto`` steps: ``checkpoint_samples``) on ``n_eps`` placements ``[placements[0],
+    seed_K`` (its ``samples.npz``; with ``upto``, its model after ``upto`` training steps:
+    ``first_steps``) on ``n_eps`` placements ``[placements[0],
     placements[1] + j]`` (default ``HELDOUT``); rows also written to
     ``OUT/<task>/compositional/`` under ``heldout_name`` (``heldout.csv`` for the task's own
     settings and the final models: a variant never overwrites it)."""
@@ -288,7 +285,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         path = base / f"seed_{seed}" / "samples.npz"
         if not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
-        data = TaskSamples.load(path) if upto is None else checkpoint_samples(path.parent, upto)
+        data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)
         env = env_for(task, seed)
         try:
             r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.pessimism, placements=placements)
@@ -482,7 +479,8 @@ def main(argv=None) -> int:
                     help="with --heldout: placements [S, B + j] instead of the held-out [7, 2000000 + j] "
                          "(e.g. another seed's evaluation placements S,1000000)")
     ap.add_argument("--upto", type=int, default=None, metavar="STEPS",
-                    help="with --heldout: the model of each run's last checkpoint at or below STEPS, not its final one")
+                    help="with --heldout: each run's model after its first STEPS training steps (whole episodes), "
+                         "not its final one")
     ap.add_argument("--summary", action="store_true",
                     help="run nothing: print the table of OUT's curves of TASKS x METHODS against the authors' "
                          "(also OUT/summary.md) and write OUT/curves.csv (every curve of OUT) and the tasks' figures")

@@ -526,28 +526,26 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     assert study.heldout_name("stack", study.TASKS["stack"]) == "heldout.csv"
 
 
-def test_heldout_upto_runs_the_model_of_an_earlier_checkpoint(tmp_path, monkeypatch):
+def test_heldout_upto_runs_the_model_after_a_step_budget(tmp_path, monkeypatch):
     from robosuite_bridge import study
 
     quiet = dict(env=FakeStack(), log=lambda *_: None)
     study.run("stack", "compositional", 0, 400, tmp_path, 200, 1, **quiet)
     root = tmp_path / "stack" / "compositional" / "seed_0"
-    _, rows = study.resume(root)
-    assert len(rows) == 2
-    early = study.checkpoint_samples(root, rows[1]["train_steps"] - 1)
-    assert len(early) == rows[0]["train_steps"] < rows[1]["train_steps"]
-    final = study.checkpoint_samples(root, 10**9)
-    assert np.array_equal(final.F, TaskSamples.load(root / "samples.npz").F)
+    eps, rows = study.resume(root)
+    ends = np.cumsum([len(e) for e in eps])
+    assert len(study.first_steps(root, rows[0]["train_steps"])) == rows[0]["train_steps"]  # a checkpoint's model
+    assert len(study.first_steps(root, rows[0]["train_steps"] - 1)) == ends[ends < rows[0]["train_steps"]][-1]
+    assert np.array_equal(study.first_steps(root, int(ends[-1])).F, TaskSamples.load(root / "samples.npz").F)
     sizes = []
     real = study.evaluate
     monkeypatch.setattr(study, "evaluate", lambda env, ph, data, *a, **k: sizes.append(len(data)) or real(env, ph, data, *a, **k))
-    study.heldout(tmp_path, "stack", [0], 1, env_for=lambda t, s: FakeStack(), log=lambda *_: None,
-                  upto=rows[1]["train_steps"] - 1)
-    assert sizes == [rows[0]["train_steps"]]
-    assert (root.parent / f"heldout_upto{rows[1]['train_steps'] - 1}.csv").exists()
+    study.heldout(tmp_path, "stack", [0], 1, env_for=lambda t, s: FakeStack(), log=lambda *_: None, upto=300)
+    assert sizes == [ends[ends <= 300][-1]]
+    assert (root.parent / "heldout_upto300.csv").exists()
     assert not (root.parent / "heldout.csv").exists()  # the final models' file is never written by a variant
-    with pytest.raises(FileNotFoundError, match="at or below 10 steps"):
-        study.checkpoint_samples(root, 10)
+    with pytest.raises(ValueError, match="fewer than 100000"):
+        study.first_steps(root, 100_000)
 
 
 def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
