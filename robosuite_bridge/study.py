@@ -272,11 +272,11 @@ def first_steps(root, upto: int) -> TaskSamples:
 def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
             log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None) -> list[dict]:
     """Run the final model of each finished compositional run ``OUT/<task>/compositional/
-    seed_K`` (its ``samples.npz``; with ``upto``, its model after ``upto`` training steps:
-    ``first_steps``) on ``n_eps`` placements ``[placements[0],
-    placements[1] + j]`` (default ``HELDOUT``); rows also written to
-    ``OUT/<task>/compositional/`` under ``heldout_name`` (``heldout.csv`` for the task's own
-    settings and the final models: a variant never overwrites it)."""
+    seed_K`` (its ``samples.npz``; with ``upto``, its model after ``upto`` training steps,
+    ``first_steps``) on ``n_eps`` placements ``[placements[0], placements[1] + j]`` (default
+    ``HELDOUT``); rows also written to ``OUT/<task>/compositional/`` under ``heldout_name``
+    (``heldout.csv`` for the task's own settings and final models: a variant never
+    overwrites it)."""
     spec = spec or TASKS[task]
     phases = phases_for(task)
     base = Path(out) / task / "compositional"
@@ -495,6 +495,9 @@ def main(argv=None) -> int:
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
     specs = {t: replace(TASKS[t], **over) for t in tasks}
+    if not a.heldout and (a.upto is not None or a.placements is not None):
+        raise ConfigurationError("--upto and --placements choose the models and placements of --heldout N; "
+                                 "without it the study would run and ignore them")
     if a.heldout:
         at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
         for t in tasks:

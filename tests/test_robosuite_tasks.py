@@ -546,6 +546,8 @@ def test_heldout_upto_runs_the_model_after_a_step_budget(tmp_path, monkeypatch):
     assert not (root.parent / "heldout.csv").exists()  # the final models' file is never written by a variant
     with pytest.raises(ValueError, match="fewer than 100000"):
         study.first_steps(root, 100_000)
+    with pytest.raises(ValueError, match="--upto and --placements choose"):
+        study.main(["--tasks", "stack", "--out", str(tmp_path), "--upto", "300"])
 
 
 def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
