@@ -100,9 +100,13 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
     phases = phases_for(task)
     sources, frozen = sources_for(method, task, lift)
+    root = Path(out) / task / method / f"seed_{seed}"
+    if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
+        raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "
+                                 "would extend that run (a table's directory of links is for --summary and "
+                                 "--heldout); give the run's own directory as --out, or copy it with cp -rL")
     own_env = env is None
     env = env or TaskEnv(task, seed)
-    root = Path(out) / task / method / f"seed_{seed}"
     (root / "episodes").mkdir(parents=True, exist_ok=True)
     eps, rows = resume(root)
 

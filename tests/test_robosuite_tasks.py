@@ -346,6 +346,22 @@ def test_study_resumes_a_killed_run_to_the_same_result(tmp_path):
     assert len(list((root / "episodes").glob("ep_*.npz"))) == n_files
 
 
+def test_study_refuses_to_train_through_a_link_into_another_run(tmp_path):
+    from robosuite_bridge import study
+
+    quiet = dict(env=FakeStack(), log=lambda *_: None)
+    study.run("stack", "compositional", 0, 100, tmp_path / "a", 100, 1, **quiet)
+    before = sorted((tmp_path / "a" / "stack" / "compositional" / "seed_0" / "episodes").iterdir())
+    (tmp_path / "table" / "stack").mkdir(parents=True)
+    (tmp_path / "table" / "stack" / "compositional").symlink_to(tmp_path / "a" / "stack" / "compositional")
+    with pytest.raises(ValueError, match="a link into another study"):
+        study.run("stack", "compositional", 0, 300, tmp_path / "table", 100, 1, **quiet)
+    assert sorted((tmp_path / "a" / "stack" / "compositional" / "seed_0" / "episodes").iterdir()) == before
+    (tmp_path / "alias").symlink_to(tmp_path / "a")  # --out itself a link: the run is its own
+    rows = study.run("stack", "compositional", 0, 200, tmp_path / "alias", 100, 1, **quiet)
+    assert rows[-1]["train_steps"] >= 200
+
+
 def test_exploit_episodes_run_the_evaluated_policy(tmp_path, monkeypatch):
     from robosuite_bridge import study
 
