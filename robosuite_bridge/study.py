@@ -71,6 +71,21 @@ def load_lift_samples(path) -> TaskSamples:
     return TaskSamples.load(p)
 
 
+def find_lift(given, out, seed: int) -> Path:
+    """The Lift samples reuse and recycle draw on: ``given`` (``--lift-samples``), else
+    ``OUT/lift/compositional/seed_K/samples.npz``, else ``LEGACY_LIFT``."""
+    cand = [given, Path(out) / "lift" / "compositional" / f"seed_{seed}" / "samples.npz", LEGACY_LIFT]
+    src = next((Path(c) for c in cand if c and Path(c).exists()), None)
+    if src is None:
+        raise ConfigurationError("reuse/recycle need Lift samples: run --tasks lift first (or give --lift-samples)")
+    return src
+
+
+def undefined(task: str, method: str) -> bool:
+    """Method x task combinations the study skips: reuse off stack and can, recycle off can."""
+    return method == "reuse" and task not in ("stack", "can") or method == "recycle" and task != "can"
+
+
 def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict, tuple]:
     """(model sources per phase, frozen phases whose own samples are not used)."""
     if method in ("compositional", "baseline"):
@@ -274,29 +289,34 @@ def first_steps(root, upto: int) -> TaskSamples:
 
 
 def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
-            log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None) -> list[dict]:
-    """Run the final model of each finished compositional run ``OUT/<task>/compositional/
-    seed_K`` (its ``samples.npz``; with ``upto``, its model after ``upto`` training steps,
-    ``first_steps``) on ``n_eps`` placements ``[placements[0], placements[1] + j]`` (default
-    ``HELDOUT``); rows also written to ``OUT/<task>/compositional/`` under ``heldout_name``
-    (``heldout.csv`` for the task's own settings and final models: a variant never
-    overwrites it)."""
+            log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None,
+            method: str = "compositional", lift_for=None) -> list[dict]:
+    """Run the final model of each finished run ``OUT/<task>/<method>/seed_K`` (its
+    ``samples.npz``; with ``upto``, its model after ``upto`` training steps, ``first_steps``;
+    reuse and recycle with the Lift samples ``lift_for(K)``) on ``n_eps`` placements
+    ``[placements[0], placements[1] + j]`` (default ``HELDOUT``); rows also written to
+    ``OUT/<task>/<method>/`` under ``heldout_name`` (``heldout.csv`` for the task's own
+    settings and final models: a variant never overwrites it)."""
+    if method == "baseline":
+        raise ConfigurationError("--heldout runs the zig-zag's models (compositional, reuse, recycle), not baseline")
     spec = spec or TASKS[task]
     phases = phases_for(task)
-    base = Path(out) / task / "compositional"
+    base = Path(out) / task / method
     rows = []
     for seed in seeds:
         path = base / f"seed_{seed}" / "samples.npz"
         if not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
         data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)
+        sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed))
         env = env_for(task, seed)
         try:
-            r = evaluate(env, phases, data, {}, seed, n_eps, gamma, pessimism=spec.pessimism, placements=placements)
+            r = evaluate(env, phases, data, sources, seed, n_eps, gamma, pessimism=spec.pessimism,
+                         placements=placements)
         finally:
             env.close()
-        r.update(task=task, method="compositional", seed=seed, train_steps=len(data), sampled_steps=len(data))
-        log(f"[{task}/heldout/seed {seed}] {len(data)} samples: success {r['success_rate']:.2f} {r['outcomes']}")
+        r.update(task=task, method=method, seed=seed, train_steps=len(data), sampled_steps=len(data))
+        log(f"[{task}/{method}/heldout/seed {seed}] {len(data)} samples: success {r['success_rate']:.2f} {r['outcomes']}")
         rows.append(r)
     _write(base / heldout_name(task, spec, placements, upto), rows)
     return rows
@@ -505,10 +525,16 @@ def main(argv=None) -> int:
     if a.heldout:
         at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
         for t in tasks:
-            rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t], placements=at,
-                           upto=a.upto)
-            wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
-            print(f"{t}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
+            for m in methods:
+                if m == "baseline" or undefined(t, m):
+                    print(f"skip {t}/{m} (held-out runs the zig-zag's models of the defined methods)")
+                    continue
+                lift_for = None if m == "compositional" else \
+                    (lambda s: load_lift_samples(find_lift(a.lift_samples, out, s)))
+                rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t],
+                               placements=at, upto=a.upto, method=m, lift_for=lift_for)
+                wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
+                print(f"{t}/{m}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0
     if a.summary:
         every = collect(out)
@@ -519,16 +545,13 @@ def main(argv=None) -> int:
         return 0
     for t in tasks:
         for m in methods:
-            if m in ("reuse",) and t not in ("stack", "can") or m == "recycle" and t != "can":
+            if undefined(t, m):
                 print(f"skip {t}/{m} (not defined)")
                 continue
             for s in range(a.seed0, a.seed0 + a.seeds):
                 lift = None
                 if m in ("reuse", "recycle"):
-                    cand = [a.lift_samples, out / "lift" / "compositional" / f"seed_{s}" / "samples.npz", LEGACY_LIFT]
-                    src = next((c for c in cand if c and Path(c).exists()), None)
-                    if src is None:
-                        raise SystemExit("reuse/recycle need Lift samples: run --tasks lift first")
+                    src = find_lift(a.lift_samples, out, s)
                     lift = load_lift_samples(src)
                     print(f"[{t}/{m}/seed {s}] reusing {len(lift)} Lift samples from {src}")
                 run(t, m, s, a.steps, out, a.eval_every, a.eval_episodes, a.gamma, a.epsilon, lift,

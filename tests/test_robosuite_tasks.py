@@ -542,6 +542,24 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     assert study.heldout_name("stack", study.TASKS["stack"]) == "heldout.csv"
 
 
+def test_heldout_runs_reuse_and_recycle_models_with_their_lift_samples(tmp_path, monkeypatch, stack_data):
+    from robosuite_bridge import study
+
+    lift = stack_data.select(stack_data.phase < 2)
+    study.run("stack", "reuse", 0, 150, tmp_path, 150, 1, lift=lift, env=FakeStack(), log=lambda *_: None)
+    got = []
+    real = study.evaluate
+    monkeypatch.setattr(study, "evaluate", lambda env, ph, data, src, *a, **k: got.append(src) or real(env, ph, data, src, *a, **k))
+    rows = study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None,
+                         method="reuse", lift_for=lambda seed: lift)
+    assert [r["method"] for r in rows] == ["reuse"] and got[0][0] is lift and got[0][1] is lift
+    assert (tmp_path / "stack" / "reuse" / "heldout.csv").exists()
+    with pytest.raises(ValueError, match="not baseline"):
+        study.heldout(tmp_path, "stack", [0], 2, method="baseline")
+    with pytest.raises(ValueError, match="needs Lift samples"):
+        study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), method="reuse")
+
+
 def test_heldout_upto_runs_the_model_after_a_step_budget(tmp_path, monkeypatch):
     from robosuite_bridge import study
 
