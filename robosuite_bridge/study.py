@@ -292,7 +292,8 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
             log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None,
             method: str = "compositional", lift_for=None) -> list[dict]:
     """Run the final model of each finished run ``OUT/<task>/<method>/seed_K`` (its
-    ``samples.npz``; with ``upto``, its model after ``upto`` training steps, ``first_steps``;
+    ``samples.npz``; with ``upto``, its model after ``upto`` training steps, ``first_steps``,
+    of a finished or a killed run;
     reuse and recycle with the Lift samples ``lift_for(K)``) on ``n_eps`` placements
     ``[placements[0], placements[1] + j]`` (default ``HELDOUT``); rows also written to
     ``OUT/<task>/<method>/`` under ``heldout_name`` (``heldout.csv`` for the task's own
@@ -305,9 +306,9 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
     rows = []
     for seed in seeds:
         path = base / f"seed_{seed}" / "samples.npz"
-        if not path.exists():
+        if upto is None and not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
-        data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)
+        data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)  # a killed run's too
         sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed))
         env = env_for(task, seed)
         try:

@@ -580,6 +580,12 @@ def test_heldout_upto_runs_the_model_after_a_step_budget(tmp_path, monkeypatch):
     assert not (root.parent / "heldout.csv").exists()  # the final models' file is never written by a variant
     with pytest.raises(ValueError, match="fewer than 100000"):
         study.first_steps(root, 100_000)
+    (root / "samples.npz").unlink()  # a killed run: its episodes still give the model after 300 steps
+    sizes.clear()
+    study.heldout(tmp_path, "stack", [0], 1, env_for=lambda t, s: FakeStack(), log=lambda *_: None, upto=300)
+    assert sizes == [ends[ends <= 300][-1]]
+    with pytest.raises(FileNotFoundError, match="no finished run"):
+        study.heldout(tmp_path, "stack", [0], 1, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
     with pytest.raises(ValueError, match="--upto and --placements choose"):
         study.main(["--tasks", "stack", "--out", str(tmp_path), "--upto", "300"])
 
