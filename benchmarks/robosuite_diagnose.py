@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from catmdp.errors import run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import release_ends, release_offsets, release_table, trace_failures  # noqa: E402
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
     def samples(seed):
         path = runs / f"seed_{seed}" / "samples.npz"
         if not path.exists():
-            raise SystemExit(f"{path}: no finished compositional run of {a.task} seed {seed}")
+            raise FileNotFoundError(f"{path}: no finished compositional run of {a.task} seed {seed}")
         return TaskSamples.load(path)
     if a.what == "release":
         parts = [release_offsets(samples(s), phases)
@@ -93,4 +94,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_reporting(main, Path(__file__).name))

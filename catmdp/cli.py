@@ -13,9 +13,9 @@ import time
 from fractions import Fraction
 from pathlib import Path
 
-from .errors import CatMDPError
+from .errors import BAD_INPUT, CatMDPError
 
-OK, FOUND, BAD_INPUT = 0, 1, 2
+OK, FOUND = 0, 1
 
 
 def _load(path, kind=None):

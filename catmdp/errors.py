@@ -6,6 +6,7 @@ the MDP carries labels) so that bad input never surfaces as a numpy crash.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 
@@ -93,3 +94,17 @@ def _fmt(x) -> str:
     if isinstance(x, float):
         return f"{x:.12g}"
     return str(x)
+
+
+BAD_INPUT = 2
+"""The exit status of a command given bad input (``catmdp``'s CLI and the benchmark scripts)."""
+
+
+def run_reporting(main, prog: str, argv=None) -> int:
+    """``main(argv)``, with bad input (a CatMDPError, or a missing file) reported as one line
+    ``prog: error: ...`` on stderr and exit status ``BAD_INPUT`` instead of a traceback."""
+    try:
+        return int(main(argv) or 0)
+    except (CatMDPError, FileNotFoundError) as exc:
+        print(f"{prog}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return BAD_INPUT

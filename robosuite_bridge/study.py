@@ -514,7 +514,7 @@ def main(argv=None) -> int:
     methods = [m for m in a.methods.split(",") if m]
     for t in tasks:
         if t not in TASKS:
-            raise SystemExit(f"unknown task {t}")
+            raise ConfigurationError(f"unknown task {t!r} (one of {sorted(TASKS)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),

@@ -542,6 +542,25 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     assert study.heldout_name("stack", study.TASKS["stack"]) == "heldout.csv"
 
 
+def test_study_script_reports_bad_input_in_one_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from catmdp.errors import BAD_INPUT, run_reporting
+
+    script = Path(__file__).parents[1] / "benchmarks" / "robosuite_study.py"
+    p = subprocess.run([sys.executable, str(script), "--tasks", "stack", "--out", str(tmp_path), "--upto", "300"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == BAD_INPUT and "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines()[-1] == ("robosuite_study.py: error: --upto and --placements choose the "
+                                                 "models and placements of --heldout N; without it the study would "
+                                                 "run and ignore them")
+    assert run_reporting(lambda argv: 0, "x") == 0
+    with pytest.raises(KeyError):  # not bad input: a bug still shows its traceback
+        run_reporting(lambda argv: {}["k"], "x")
+
+
 def test_heldout_runs_reuse_and_recycle_models_with_their_lift_samples(tmp_path, monkeypatch, stack_data):
     from robosuite_bridge import study
 
@@ -652,7 +671,7 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     failed = int(out[k].split()[0])
     assert failed == n - int(out[0].split(", ")[1].split()[0])  # every failure is within 1 m
     assert sum(int(line.rsplit(": ", 1)[1]) for line in out[k + 1:]) == failed and len(out[k + 1:]) == 5
-    with pytest.raises(SystemExit, match="seed_2.*no finished compositional run of stack seed 2"):
+    with pytest.raises(FileNotFoundError, match="seed_2.*no finished compositional run of stack seed 2"):
         main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "3"])
     with pytest.raises(ValueError, match="place phase last, not lift"):
         release_offsets(TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz"),
