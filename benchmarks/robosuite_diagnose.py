@@ -54,8 +54,8 @@ def main(argv=None) -> int:
             raise FileNotFoundError(f"{path}: no finished compositional run of {a.task} seed {seed}")
         return TaskSamples.load(path)
     if a.what == "release":
-        parts = [release_offsets(samples(s), phases)
-                 for s in range(a.seed0, a.seed0 + a.seeds)]
+        runs_data = [samples(s) for s in range(a.seed0, a.seed0 + a.seeds)]
+        parts = [release_offsets(d, phases) for d in runs_data]
         off, ok = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         print(f"{a.task}: {len(ok)} episodes with an open in the last phase, {int(ok.sum())} successful")
         bins = {}
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
             print(f"  r [{r['r_lo']:g}, {r['r_hi']:g}) dz [{r['dz_lo']:g}, {r['dz_hi']:g}): "
                   f"n={r['n']:4d} success {r['success']:.2f}")
         if a.ends is not None:
-            end = np.concatenate([release_ends(samples(s), phases) for s in range(a.seed0, a.seed0 + a.seeds)])
+            end = np.concatenate([release_ends(d, phases) for d in runs_data])
             bad = ~ok & (np.hypot(off[:, 0], off[:, 1]) < a.ends)
             edges = (-np.inf, -0.06, -0.03, -0.01, 0.01, np.inf)
             n = np.bincount(np.digitize(end[bad, 2], edges[1:-1]), minlength=len(edges) - 1)
