@@ -416,7 +416,9 @@ class PlaceDiscretizer(_Phase):
             return None
         n = self.grid.n_cells
         mask = np.ones((n + 1, self.n_actions), dtype=bool)
-        mask[:n, -1] = np.abs(self.grid.center(np.arange(n))[:, :2]).max(axis=1) < self.random_open_xy
+        still = ~np.any(self.moves[:, :3], axis=1)  # ``open``, as in ``nominal_prior``
+        near = np.abs(self.grid.center(np.arange(n))[:, :2]).max(axis=1) < self.random_open_xy
+        mask[:n, still] = near[:, None]
         return mask
 
     def nominal_prior(self):
