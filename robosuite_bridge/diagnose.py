@@ -63,20 +63,26 @@ def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015,
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,
                    pessimism: Pessimism = NO_PESSIMISM, last: int = 20) -> list[dict]:
     """Run the evaluated policy (``study.evaluate``'s) on ``n_eps`` placements ``[p0, p1 +
-    j]``; for each episode the outcome, and for the failures the last ``last`` steps of
-    ``phase``: offsets, finger width and command, cell, action, that pair's sample count
-    ``n``, the fraction of its samples that stayed in the cell, and the model's value."""
+    j]``; for each episode the outcome, where ``phase`` first commanded ``open`` (no hand
+    motion: ``release``, the object - goal offset and the env's ``yaw_error`` if it has one,
+    or None), and for the failures the last ``last`` steps of ``phase``: offsets, finger
+    width and command, cell, action, that pair's sample count ``n``, the fraction of its
+    samples that stayed in the cell, and the model's value."""
     P = phases[phase]
+    still = ~np.any(np.asarray(P.moves)[:, :3], axis=1) if hasattr(P, "moves") else np.zeros(P.n_actions, bool)
     est = phase_estimate(data, phase, P)
     stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
     index = est.pair_index()
     choose, (pol, _) = greedy_chooser(phases, data, {}, gamma, None, pessimism)
     steps: list[str] = []
+    release: dict = {}
 
     def logged(i, c):
         a = choose(i, c)
         if i == phase:
             F = env.feature_vector()
+            if still[a] and not release:
+                release.update(offset=F[OBJ] - F[GOAL], yaw=getattr(env, "yaw_error", lambda: None)())
             k = index.get((c, a))
             steps.append(f"obj-goal {np.round(F[OBJ] - F[GOAL], 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
                          f"w {F[W]:.3f} cmd {F[CMD]:.2f} cell {c} {P.action_name(a)} "
@@ -87,7 +93,8 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     out = []
     for j in range(n_eps):
         steps.clear()
+        release.clear()
         _, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j], record=False)
-        out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st,
+        out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st, "release": dict(release) or None,
                     "trace": [] if ok else steps[-last:]})
     return out

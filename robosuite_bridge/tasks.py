@@ -39,7 +39,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_servo"]
+           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo"]
 
 N_TASK_FEAT = 15
 OBJ = slice(3, 6)
@@ -97,12 +97,15 @@ TASKS = {
 }
 
 
+def yaw_error(hand_yaw, target_yaw) -> float:
+    """``target_yaw - hand_yaw`` wrapped into [-pi/2, pi/2) (the parallel gripper is symmetric)."""
+    return float((target_yaw - hand_yaw + np.pi / 2) % np.pi - np.pi / 2)
+
+
 def yaw_servo(hand_yaw, target_yaw, gain: float = 0.5) -> float:
-    """Normalized z-rotation command turning the hand's yaw onto ``target_yaw`` modulo pi
-    (the parallel gripper is symmetric): the wrapped error over ``gain`` (OSC_POSE's 0.5 rad
-    per unit command), clipped to [-1, 1]."""
-    err = (target_yaw - hand_yaw + np.pi / 2) % np.pi - np.pi / 2
-    return float(np.clip(err / gain, -1.0, 1.0))
+    """Normalized z-rotation command turning the hand's yaw onto ``target_yaw`` modulo pi:
+    the ``yaw_error`` over ``gain`` (OSC_POSE's 0.5 rad per unit command), clipped to [-1, 1]."""
+    return float(np.clip(yaw_error(hand_yaw, target_yaw) / gain, -1.0, 1.0))
 
 
 # ------------------------------------------------------------- phases
@@ -1012,6 +1015,11 @@ class TaskEnv:
         a = np.asarray(a, dtype=np.float64)
         rz = yaw_servo(*self._yaws()) if a[3] < 0 and not hold_yaw else 0.0
         return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
+
+    def yaw_error(self) -> float | None:
+        """The hand's yaw error to the handle's axis (``yaw_error``, rad), or None without
+        ``servo_yaw``."""
+        return yaw_error(*self._yaws()) if self.spec.servo_yaw else None
 
     def _yaws(self):
         """(hand yaw, handle axis yaw): the grip site's x axis and the nut centre -> handle."""

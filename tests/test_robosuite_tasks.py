@@ -400,12 +400,13 @@ def test_exploit_episodes_explore_where_the_greedy_model_knows_no_path():
 
 
 def test_yaw_servo_turns_the_short_way_modulo_pi():
-    from robosuite_bridge.tasks import TASKS, yaw_servo
+    from robosuite_bridge.tasks import TASKS, yaw_error, yaw_servo
 
     assert yaw_servo(0.0, 0.1) == pytest.approx(0.2)
     assert yaw_servo(0.0, np.pi - 0.1) == pytest.approx(-0.2)  # the gripper is symmetric: -0.1, not +3.04
     assert yaw_servo(3.0, -3.0) == pytest.approx((2 * np.pi - 6.0) / 0.5)  # across the +-pi seam
     assert yaw_servo(0.0, 1.2) == 1.0 and yaw_servo(0.0, -1.2) == -1.0
+    assert yaw_error(0.0, np.pi - 0.1) == pytest.approx(-0.1) and yaw_error(0.2, 0.5) == pytest.approx(0.3)
     assert [t for t, spec in TASKS.items() if spec.servo_yaw] == ["nut"]
     # the measured per-task choices (docs/robosuite_study.md, fixes 13-15)
     assert {t: (spec.eval_pessimism, spec.frontier) for t, spec in TASKS.items()} == {
@@ -423,6 +424,7 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
 
     env = TaskEnv.__new__(TaskEnv)  # no simulator: the command path only
     env.spec, env.inner, env._yaws = TASKS["nut"], Inner(), lambda: (0.0, 0.3)
+    assert env.yaw_error() == pytest.approx(0.3)
     env.step([0.1, 0.0, 0.0, -1.0])
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, pytest.approx(0.6), -1.0]
     env.step([0.1, 0.0, 0.0, -1.0], hold_yaw=True)
@@ -681,6 +683,12 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
         assert (r["trace"] == []) == r["success"]
         assert len(r["trace"]) <= 4 and all(" n=" in line and "V=" in line for line in r["trace"])
     assert any(not r["success"] for r in rows), "the 200-step model should fail somewhere (else nothing is traced)"
+    assert all(r["release"] is None for r in rows)  # reach has no ``open``
+    study.run("stack", "compositional", 0, 400, tmp_path / "b", 400, 1, env=FakeStack(), log=lambda *_: None)
+    data = TaskSamples.load(tmp_path / "b" / "stack" / "compositional" / "seed_0" / "samples.npz")
+    placed = trace_failures(FakeStack(), phases, data, 2, 3, (0, 1_000_000), last=4)
+    won = [r["release"] for r in placed if r["success"]]  # each success released the cube; FakeStack has no yaw
+    assert won and all(rel["yaw"] is None and np.hypot(*rel["offset"][:2]) < 0.015 for rel in won)
 
 
 def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, capsys):
