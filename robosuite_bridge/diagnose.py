@@ -96,5 +96,5 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
         release.clear()
         _, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j], record=False)
         out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st, "release": dict(release) or None,
-                    "trace": [] if ok else steps[-last:]})
+                    "trace": [] if ok else steps[max(len(steps) - last, 0):]})
     return out

@@ -684,6 +684,8 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
         assert len(r["trace"]) <= 4 and all(" n=" in line and "V=" in line for line in r["trace"])
     assert any(not r["success"] for r in rows), "the 200-step model should fail somewhere (else nothing is traced)"
     assert all(r["release"] is None for r in rows)  # reach has no ``open``
+    quiet = trace_failures(FakeStack(), phases, data, 0, 3, (0, 1_000_000), last=0)
+    assert [r["success"] for r in quiet] == [r["success"] for r in rows] and all(r["trace"] == [] for r in quiet)
     study.run("stack", "compositional", 0, 400, tmp_path / "b", 400, 1, env=FakeStack(), log=lambda *_: None)
     data = TaskSamples.load(tmp_path / "b" / "stack" / "compositional" / "seed_0" / "samples.npz")
     placed = trace_failures(FakeStack(), phases, data, 2, 3, (0, 1_000_000), last=4)
