@@ -113,11 +113,10 @@ class _Phase:
     """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
     goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon,
     task_reward (the bonus its reward pays on its goal), done_cell (the absorbing cell that
-    successful transitions enter, or None), hold_yaw (``TaskEnv.step``'s yaw servo off)."""
+    successful transitions enter, or None)."""
 
     horizon = 25
     done_cell: int | None = None
-    hold_yaw = False
 
     def abort(self, F, ctx) -> bool:
         return False
@@ -407,14 +406,6 @@ class PlaceDiscretizer(_Phase):
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
     (xy, z) of the goal, -0.5 elsewhere."""
-    hold_yaw: bool = False
-    """With ``TaskSpec.servo_yaw``: the phase's commands hold the hand's yaw (``TaskEnv.step``)
-    instead of servoing it onto the handle while the gripper is commanded open.  Nut: the
-    servo, meant for the grasp, also turned the hand during the release, the fingers still on
-    the handle (round 8's final model of seed 0, 20 held-out placements: the 3 of its 18
-    releases that failed had 3 of the 5 largest yaw errors at the first ``open``, 2.4-5.0
-    degrees; none of the 13 under 1 degree failed); the five final models with the yaw held
-    in place: 86 / 100 held-out against 79 (docs, round 10)."""
     random_open_xy: float | None = None
     """Exploration only: where set, the explorer's random draws (epsilon) include ``open``
     only in cells whose centre is within this xy distance of the goal (``random_actions``).
@@ -500,7 +491,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        random_open_xy=0.05, hold_yaw=True)
+                                        random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
@@ -775,12 +766,6 @@ class PhaseExplorer:
         return int(best[0]) if rng is None else int(rng.choice(best))
 
 
-def _send(env, cmd, hold_yaw: bool):
-    """``env.step(cmd)``, with ``hold_yaw=True`` only for a phase that holds the yaw (the Lift
-    study's envs take no such keyword)."""
-    return env.step(cmd, hold_yaw=True) if hold_yaw else env.step(cmd)
-
-
 def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
     """One episode through the phase chain: switch to phase i+1 when phase i's goal holds;
     stop at robosuite's success, a phase horizon or a phase abort.
@@ -804,7 +789,7 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
             break
         cell = int(ph.cells(F)[0])
         a = int(choose(i, cell))
-        _send(env, ph.command(a, F, ctx), ph.hold_yaw)
+        env.step(ph.command(a, F, ctx))
         steps += 1
         t += 1
         F2 = env.feature_vector()
@@ -881,10 +866,6 @@ class Monolithic:
         i = int(np.searchsorted(self.offsets, a, side="right") - 1)
         return i, int(a - self.offsets[i])
 
-    def hold_yaw(self, a) -> bool:
-        """Whether union action a's phase holds the hand's yaw (``_Phase.hold_yaw``)."""
-        return self.phases[self.split(a)[0]].hold_yaw
-
     def command(self, a, F, ctx):
         i, b = self.split(a)
         if i != ctx.get("last_phase"):
@@ -932,7 +913,7 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
     for _ in range(horizon):
         s = int(mono.states(F[None], grow=True)[0])
         a = int(choose(s))
-        _send(env, mono.command(a, F, ctx), mono.hold_yaw(a))
+        env.step(mono.command(a, F, ctx))
         steps += 1
         F2 = env.feature_vector()
         success = env.success()
@@ -1006,14 +987,13 @@ class TaskEnv:
     def reset(self, episode_seed=None):
         return self.inner.reset(episode_seed)
 
-    def step(self, a, hold_yaw: bool = False):
+    def step(self, a):
         """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
-        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening,
-        0 with ``hold_yaw`` (the phase's ``hold_yaw``: Nut's place, whose ``open`` releases)."""
+        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening."""
         if not self.spec.servo_yaw:
             return self.inner.step(a)
         a = np.asarray(a, dtype=np.float64)
-        rz = yaw_servo(*self._yaws()) if a[3] < 0 and not hold_yaw else 0.0
+        rz = yaw_servo(*self._yaws()) if a[3] < 0 else 0.0
         return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
 
     def yaw_error(self) -> float | None:

@@ -413,10 +413,11 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
         "lift": (1.0, True), "stack": (0.0, False), "nut": (1.0, True), "can": (1.0, True)}
 
 
-def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
-    """The yaw servo turns an opening hand onto the handle (the grasp), but not in Nut's place,
-    whose ``open`` releases the nut (the servo twisted it there: docs, round 10)."""
-    from robosuite_bridge.tasks import TASKS, Monolithic, TaskEnv, phases_for, run_task_episode
+def test_task_env_servoes_the_yaw_of_an_opening_hand_only():
+    """Nut: while the gripper is commanded open the hand's yaw is servoed onto the handle
+    (``yaw_servo`` of ``yaw_error``) in every phase, the release included (holding it there
+    was measured and not kept: docs, round 10); a closed grip never turns."""
+    from robosuite_bridge.tasks import TASKS, TaskEnv
 
     class Inner:
         def step(self, a):
@@ -427,27 +428,10 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     assert env.yaw_error() == pytest.approx(0.3)
     env.step([0.1, 0.0, 0.0, -1.0])
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, pytest.approx(0.6), -1.0]
-    env.step([0.1, 0.0, 0.0, -1.0], hold_yaw=True)
-    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
     env.step([0.1, 0.0, 0.0, 1.0])
-    assert env.inner.sent[5] == 0.0  # a closed grip never turns
-
-    phases = phases_for("nut")
-    assert [p.hold_yaw for p in phases] == [False, False, True]
-    assert not any(p.hold_yaw for t in ("stack", "can") for p in phases_for(t))
-    mono = Monolithic(phases)
-    assert [mono.hold_yaw(a) for a in mono.offsets[:3]] == [False, False, True]
-
-    class Recording(FakeStack):
-        def step(self, a, hold_yaw=False):
-            self.held.append(hold_yaw)
-            super().step(a)
-
-    for chain, held in ((phases[2:], True), (phases[:1], False)):  # place alone, reach alone
-        fake = Recording()
-        fake.held = []
-        run_task_episode(fake, chain, lambda i, c: 0, 0, record=False)
-        assert len(fake.held) == chain[0].horizon and set(fake.held) == {held}
+    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    env.spec = TASKS["stack"]
+    assert env.yaw_error() is None
 
 
 def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
