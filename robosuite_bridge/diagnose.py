@@ -22,9 +22,8 @@ def _released(data: TaskSamples, phases):
     P = phases[-1]
     if not isinstance(P, PlaceDiscretizer):
         raise ConfigurationError(f"release offsets need a place phase last, not {P.name}")
-    still = np.flatnonzero(~np.any(P.moves[:, :3], axis=1))  # ``open``: no hand motion
     place = data.phase == len(phases) - 1
-    m = place & np.isin(data.action, still)
+    m = place & np.isin(data.action, np.flatnonzero(P.still))
     _, first = np.unique(data.episode[m], return_index=True)
     return P, place, np.flatnonzero(m)[first]
 
@@ -69,7 +68,7 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     width and command, cell, action, that pair's sample count ``n``, the fraction of its
     samples that stayed in the cell, and the model's value."""
     P = phases[phase]
-    still = ~np.any(np.asarray(P.moves)[:, :3], axis=1) if hasattr(P, "moves") else np.zeros(P.n_actions, bool)
+    still = P.still if isinstance(P, PlaceDiscretizer) else np.zeros(P.n_actions, bool)
     est = phase_estimate(data, phase, P)
     stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
     index = est.pair_index()
@@ -81,10 +80,11 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
         a = choose(i, c)
         if i == phase:
             F = env.feature_vector()
+            off = F[OBJ] - F[GOAL]
             if still[a] and not release:
-                release.update(offset=F[OBJ] - F[GOAL], yaw=getattr(env, "yaw_error", lambda: None)())
+                release.update(offset=off, yaw=getattr(env, "yaw_error", lambda: None)())
             k = index.get((c, a))
-            steps.append(f"obj-goal {np.round(F[OBJ] - F[GOAL], 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
+            steps.append(f"obj-goal {np.round(off, 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
                          f"w {F[W]:.3f} cmd {F[CMD]:.2f} cell {c} {P.action_name(a)} "
                          f"n={0 if k is None else est.n[k]} stay={0.0 if k is None else stay[k]:.2f} "
                          f"V={pol.values[i][c]:.2f}")

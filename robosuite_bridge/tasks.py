@@ -342,6 +342,11 @@ class PlaceDiscretizer(_Phase):
 
     n_actions = property(lambda s: len(s.moves))
 
+    @property
+    def still(self):
+        """Bool per action: no hand motion, i.e. ``open`` (the release)."""
+        return ~np.any(self.moves[:, :3], axis=1)
+
     def action_name(self, a):
         return _move_name(self.moves[a])
 
@@ -419,7 +424,7 @@ class PlaceDiscretizer(_Phase):
             return None
         n = self.grid.n_cells
         mask = np.ones((n + 1, self.n_actions), dtype=bool)
-        still = ~np.any(self.moves[:, :3], axis=1)  # ``open``, as in ``nominal_prior``
+        still = self.still
         near = np.abs(self.grid.center(np.arange(n))[:, :2]).max(axis=1) < self.random_open_xy
         mask[:n, still] = near[:, None]
         return mask
@@ -443,7 +448,7 @@ class PlaceDiscretizer(_Phase):
         c2[:n] = self.grid.cells(x.reshape(n * nA, -1)).reshape(n, nA)
         rew[:n] = np.linalg.norm(c[:, None, :3], axis=2) - np.linalg.norm(x[:, :, :3], axis=2)
         near = (np.abs(c[:, :2]).max(axis=1) < self.release_box[0]) & (np.abs(c[:, 2]) < self.release_box[1])
-        still = ~np.any(self.moves[:, :3], axis=1)  # ``open``
+        still = self.still
         c2[:n, still] = np.where(near, self.done_cell, np.arange(n))[:, None]
         rew[:n, still] = np.where(near, self.task_reward, -0.5)[:, None]
         if self.hold_open:

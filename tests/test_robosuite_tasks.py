@@ -495,6 +495,7 @@ def test_can_bins_and_nominal_priors():
     assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 60 == can[3].horizon
     opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0)
     OPEN = nut_place.n_actions - 1
+    assert np.flatnonzero(nut_place.still).tolist() == [OPEN] and nut_place.action_name(OPEN) == "open"
     assert nut_place.command(0, opened, {})[3] == 1.0  # command < 0 but never released here: hold on
     ctx: dict = {}
     nut_place.start(closed, ctx)
