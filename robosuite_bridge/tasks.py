@@ -56,7 +56,12 @@ class TaskSpec:
     """Interface ``raised``: object grasp point above this height, relative to the table
     column (Stack 0.84 m abs, table 0.80; Nut 0.90 m, table 0.82; Can 1.00 m, bin floor 0.80)."""
     goal_dz: float = 0.0
-    """Height of the place goal of the grasp point above its target reference (see TaskEnv)."""
+    """Height of the place goal of the grasp point above its target reference (see TaskEnv).
+    Nut: 0.17 (the handle 4 cm above the peg top), raised from 0.15: a release 1-3 cm above
+    the 0.15 goal succeeded more often than one lower at every distance from the axis (744
+    training releases of round 8), and a scripted release on the axis at 0.14 / 0.15 / 0.16
+    / 0.17 / 0.19 placed the nut in 5 / 11 / 12 / 12 / 11 of 12 placements (docs, round 11):
+    the centre z cell (+-1 cm) is now that band."""
     eval_pessimism: float = 1.0
     """The models solved for evaluation (and exploit episodes) lower each mean reward by
     c / sqrt(n) (``samples.estimate``'s lower confidence bound): without it the composite
@@ -92,7 +97,7 @@ class TaskSpec:
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045, eval_pessimism=0.0, frontier=False),
-    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.15, servo_yaw=True),
+    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
 }
 
@@ -941,7 +946,7 @@ class TaskEnv:
     vector (``LiftEnv``'s 12 with the task's grasp point as the object, plus its goal).
     Grasp point: Lift cube / Stack cube A / the round nut's handle site / the can body.
     Goal: Stack cube B + (0, 0, 0.045) (cube A's centre when stacked); Nut: the round peg
-    (peg2) xy and z = table + 0.15 (above the peg top, 0.95 m), shifted by handle - nut
+    (peg2) xy and z = table + 0.17 (4 cm above the peg top, 0.95 m), shifted by handle - nut
     centre; Can: centre of the can's bin-2 quadrant at z = bin floor + 0.2."""
 
     def __init__(self, task: str, seed: int = 0):
