@@ -9,7 +9,12 @@
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py trace --out DIR --task can \
         --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20]
 
-``release`` reads samples only (no simulator); ``trace`` runs robosuite.
+    # no run: a scripted grasp and release at goal + (r cos t, r sin t, dz), t the golden
+    # angle x j on placement [S, B + j]: success by release height and distance from the axis
+    /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py drop --task nut \
+        --dz=-0.03,-0.01,0,0.02 --radii 0,0.005,0.01 --episodes 12 [--placements 7,2000000]
+
+``release`` reads samples only (no simulator); ``trace`` and ``drop`` run robosuite.
 """
 
 from __future__ import annotations
@@ -23,14 +28,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from catmdp.errors import run_reporting  # noqa: E402
-from robosuite_bridge.diagnose import release_ends, release_offsets, release_table, trace_failures  # noqa: E402
+from robosuite_bridge.diagnose import (  # noqa: E402
+    release_ends,
+    release_offsets,
+    release_table,
+    scripted_release,
+    trace_failures,
+)
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace"))
-    ap.add_argument("--out", required=True, help="a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
+    ap.add_argument("what", choices=("release", "trace", "drop"))
+    ap.add_argument("--out", help="release, trace: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     ap.add_argument("--seeds", type=int, default=5, help="release: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
@@ -40,12 +51,18 @@ def main(argv=None) -> int:
     ap.add_argument("--placements", default=None, metavar="S,B", help="trace: [S, B + j] (default: the seed's own, S=seed, B=1000000)")
     ap.add_argument("--last", type=int, default=20)
     ap.add_argument("--radii", default=None, metavar="R1,R2,...",
-                    help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05)")
+                    help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05); "
+                         "drop: the release's distances from the goal axis (default 0)")
+    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0)")
     ap.add_argument("--by-height", choices=("on", "off"), default="on", help="release: split each radius bin by dz")
     ap.add_argument("--ends", type=float, default=None, metavar="R",
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
                          "object's dz to the goal after their last place step")
     a = ap.parse_args(argv)
+    if a.what == "drop":
+        return drop(a)
+    if a.out is None:
+        ap.error(f"{a.what} needs --out (a study directory)")
     phases = phases_for(a.task)
     runs = Path(a.out) / a.task / "compositional"
 
@@ -95,6 +112,24 @@ def main(argv=None) -> int:
         for line in r["trace"]:
             print("  " + line)
     print(f"{sum(r['success'] for r in rows)}/{len(rows)} successful")
+    return 0
+
+
+def drop(a) -> int:
+    """The ``drop`` command: ``scripted_release`` over the grid of --dz x --radii."""
+    from robosuite_bridge.tasks import TaskEnv
+
+    at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
+    env = TaskEnv(a.task, 0)
+    try:
+        for dz in (float(x) for x in a.dz.split(",")):
+            for r in (float(x) for x in (a.radii or "0").split(",")):
+                ok = [scripted_release(env, [at[0], at[1] + j],
+                                       np.array([r * np.cos(2.39996 * j), r * np.sin(2.39996 * j), dz]))["success"]
+                      for j in range(a.episodes)]
+                print(f"dz {1000 * dz:+.0f} mm, r {1000 * r:.0f} mm: {sum(ok)}/{len(ok)} placed", flush=True)
+    finally:
+        env.close()
     return 0
 
 

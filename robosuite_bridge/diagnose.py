@@ -1,6 +1,8 @@
 """Diagnostics of finished study runs (docs/robosuite_study.md, "Where the discretization
 falls short"): where the last phase released the object against the episode's success,
-and traces of the final model's failing evaluation episodes.  Read-only on the runs."""
+and traces of the final model's failing evaluation episodes.  Read-only on the runs.  And
+one without a run: a scripted grasp and release at a chosen offset from the goal (where a
+release can succeed at all)."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
 from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
 
-__all__ = ["release_ends", "release_offsets", "release_table", "trace_failures"]
+__all__ = ["release_ends", "release_offsets", "release_table", "scripted_release", "trace_failures"]
 
 
 def _released(data: TaskSamples, phases):
@@ -98,3 +100,38 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
         out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st, "release": dict(release) or None,
                     "trace": [] if ok else steps[max(len(steps) - last, 0):]})
     return out
+
+
+def _servo(env, target, grip: float, steps: int, tol: float = 0.002) -> np.ndarray:
+    """Move the hand to ``target`` (a function of the features; OSC's 5 cm per unit command,
+    proportional, clipped) with the gripper command ``grip``, for up to ``steps`` steps or until
+    within ``tol`` on every axis; the last features."""
+    F = env.feature_vector()
+    for _ in range(steps):
+        d = target(F) - F[HAND]
+        if np.abs(d).max() < tol:
+            break
+        env.step(np.r_[np.clip(d / 0.05, -1.0, 1.0), grip])
+        F = env.feature_vector()
+    return F
+
+
+def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25) -> dict:
+    """A scripted grasp and release, no model: the hand goes 6 cm over the grasp point, down
+    onto it, closes (8 steps), rises ``carry``, carries the grasp point to goal + ``offset``
+    (within 2 mm), then commands ``open`` for up to ``wait`` steps.  Returns robosuite's
+    success and the object - goal offset at the release (what was reached, not asked)."""
+    env.reset(placement)
+    _servo(env, lambda F: F[OBJ] + (0.0, 0.0, 0.06), -1.0, 25)
+    _servo(env, lambda F: F[OBJ], -1.0, 15)
+    for _ in range(8):
+        env.step(np.array([0.0, 0.0, 0.0, 1.0]))
+    top = env.feature_vector()[HAND] + (0.0, 0.0, carry)
+    _servo(env, lambda F: top, 1.0, 15)
+    F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - offset), 1.0, 40)
+    at = F[OBJ] - F[GOAL]
+    for _ in range(wait):
+        env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+        if env.success():
+            break
+    return {"success": bool(env.success()), "offset": at}

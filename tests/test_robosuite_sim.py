@@ -110,3 +110,18 @@ def test_episode_seed_fixes_composite_sampler_placements(task):
         assert np.abs(got[0] - got[1]).max() > 1e-4
     finally:
         env.close()
+
+
+def test_nut_goal_is_where_a_scripted_release_places_the_nut():
+    """``scripted_release`` (no model): released on the peg's axis at the place goal the nut
+    goes down the peg; released 3 cm beside the axis it does not."""
+    from robosuite_bridge.diagnose import scripted_release
+    from robosuite_bridge.tasks import TaskEnv
+
+    env = TaskEnv("nut", 0)
+    try:
+        r = scripted_release(env, [7, 2_000_000], np.zeros(3))
+        assert r["success"] and np.abs(r["offset"]).max() < 0.003
+        assert not scripted_release(env, [7, 2_000_000], np.array([0.03, 0.0, 0.0]))["success"]
+    finally:
+        env.close()

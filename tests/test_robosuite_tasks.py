@@ -678,6 +678,17 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
     assert won and all(rel["yaw"] is None and np.hypot(*rel["offset"][:2]) < 0.015 for rel in won)
 
 
+def test_scripted_release_succeeds_over_the_goal_only():
+    from robosuite_bridge.diagnose import scripted_release
+
+    env = FakeStack()  # stacked when released within 1.5 cm in xy and above the goal - 1 cm
+    for off, ok in (((0, 0, 0), True), ((0.004, -0.004, 0.0), True), ((0.03, 0, 0), False),
+                    ((0, 0, -0.02), False), ((0, 0, 0.02), True)):
+        r = scripted_release(env, [0, 0], np.array(off, float))
+        assert r["success"] == ok, off
+        assert np.abs(r["offset"] - off).max() < 0.003  # the release happened where it was asked
+
+
 def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, capsys):
     import runpy
     from pathlib import Path
