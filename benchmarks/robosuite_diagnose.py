@@ -14,7 +14,12 @@
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py drop --task nut \
         --dz=-0.03,-0.01,0,0.02 --radii 0,0.005,0.01 --episodes 12 [--placements 7,2000000]
 
-``release`` reads samples only (no simulator); ``trace`` and ``drop`` run robosuite.
+    # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
+    # last checkpoint unless --no-report), for runs made with --no-report
+    python benchmarks/robosuite_diagnose.py theorem3 --out DIR --task nut --seeds 5
+
+``release`` and ``theorem3`` read samples only (no simulator); ``trace`` and ``drop`` run
+robosuite.
 """
 
 from __future__ import annotations
@@ -35,15 +40,16 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     scripted_release,
     trace_failures,
 )
+from robosuite_bridge.study import greedy_chooser  # noqa: E402
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace", "drop"))
+    ap.add_argument("what", choices=("release", "trace", "drop", "theorem3"))
     ap.add_argument("--out", help="release, trace: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
-    ap.add_argument("--seeds", type=int, default=5, help="release: seeds seed0 .. seed0 + seeds - 1")
+    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
     ap.add_argument("--phase", type=int, default=-1, help="trace: the phase index to print (-1: the last)")
@@ -92,6 +98,12 @@ def main(argv=None) -> int:
             print(f"{int(bad.sum())} failed episodes released within {a.ends:g} of the axis, by their final dz:")
             for lo, hi, k in zip(edges[:-1], edges[1:], n):
                 print(f"  dz [{lo:g}, {hi:g}): {k}")
+        return 0
+    if a.what == "theorem3":
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            _, (pol, _) = greedy_chooser(phases, samples(seed), {}, 0.95, None, TASKS[a.task].pessimism, report=True)
+            print(f"{a.task} seed {seed}: forward-moving: {pol.forward_moving}")
+            print("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
         return 0
     from robosuite_bridge.tasks import TaskEnv
 

@@ -59,9 +59,9 @@ class TaskSpec:
     """Height of the place goal of the grasp point above its target reference (see TaskEnv).
     Nut: 0.17 (the handle 4 cm above the peg top), raised from 0.15: a release 1-3 cm above
     the 0.15 goal succeeded more often than one lower at every distance from the axis (744
-    training releases of round 8), and a scripted release on the axis at 0.14 / 0.15 / 0.16
-    / 0.17 / 0.19 placed the nut in 5 / 11 / 12 / 12 / 11 of 12 placements (docs, round 11):
-    the centre z cell (+-1 cm) is now that band."""
+    training releases of round 8), and scripted releases within 5 mm of the axis
+    (``robosuite_diagnose.py drop``) at 0.14 / 0.15 / 0.16 / 0.17 / 0.19 placed the nut in
+    13 / 19 / 23 / 23 / 23 of 24 (docs, round 11): the centre z cell (+-1 cm) is now that band."""
     eval_pessimism: float = 1.0
     """The models solved for evaluation (and exploit episodes) lower each mean reward by
     c / sqrt(n) (``samples.estimate``'s lower confidence bound): without it the composite

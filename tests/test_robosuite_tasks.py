@@ -715,6 +715,14 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     assert sum(int(line.rsplit(": ", 1)[1]) for line in out[k + 1:]) == failed and len(out[k + 1:]) == 5
     with pytest.raises(FileNotFoundError, match="seed_2.*no finished compositional run of stack seed 2"):
         main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "3"])
+    assert main(["theorem3", "--out", str(tmp_path), "--task", "stack", "--seeds", "2"]) == 0
+    out = capsys.readouterr().out
+    assert [line for line in out.splitlines() if line.startswith("stack seed")] == [
+        f"stack seed {s}: forward-moving: True" for s in (0, 1)]
+    assert out.count("Theorem 3 report") == 2 and "stitched" in out
+    with pytest.raises(SystemExit):
+        main(["theorem3", "--task", "stack"])  # no --out
+    assert "theorem3 needs --out" in capsys.readouterr().err
     with pytest.raises(ValueError, match="place phase last, not lift"):
         release_offsets(TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz"),
                         phases_for("lift"))
