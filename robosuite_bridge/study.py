@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -438,8 +439,14 @@ def summary_markdown(table: list[dict]) -> str:
 
 
 def plot(out, rows, tasks):
-    from catmdp.plot import plot_curves
+    """One figure per task (and its log-x twin): our curves and, where ``catmdp.plot.ANCHORS_CSV``
+    is (``../shared`` beside the repository, or CATMDP_ANCHORS), the authors' runs."""
+    from catmdp.plot import ANCHORS_CSV, plot_curves
 
+    anchored = Path(ANCHORS_CSV).is_file()
+    if not anchored:
+        print(f"no authors' curves at {ANCHORS_CSV} (set CATMDP_ANCHORS): the figures show ours only",
+              file=sys.stderr)
     paths = []
     for t in tasks:
         curves = {}
@@ -455,7 +462,8 @@ def plot(out, rows, tasks):
         runs = list(ANCHOR_RUNS.get(t, {}).values())
         p = Path(out) / f"{t}.png"
         try:
-            fig = plot_curves(curves, p, anchors=True, anchor_runs=runs, title=f"{t}: ours vs the authors' runs")
+            fig = plot_curves(curves, p, anchors=anchored or None, anchor_runs=runs,
+                              title=f"{t}: ours vs the authors' runs" if anchored else f"{t}: ours")
             paths.append(str(p))
             # our budgets are ~1% of theirs: the same axes with a log x-axis as well
             ax = fig.axes[0]

@@ -4,6 +4,7 @@ samples and a point-mass fake environment: no simulator (passes without robosuit
 from __future__ import annotations
 
 import csv
+import os
 from fractions import Fraction
 
 import numpy as np
@@ -600,6 +601,19 @@ def test_heldout_runs_reuse_and_recycle_models_with_their_lift_samples(tmp_path,
         study.heldout(tmp_path, "stack", [0], 2, method="baseline")
     with pytest.raises(ValueError, match="needs Lift samples"):
         study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), method="reuse")
+
+
+def test_study_figures_without_the_authors_curves_show_ours(tmp_path, monkeypatch, capsys):
+    import catmdp.plot
+    from robosuite_bridge import study
+
+    pytest.importorskip("matplotlib")
+    rows = study.run("stack", "compositional", 0, 200, tmp_path, 200, 1, env=FakeStack(), log=lambda *_: None)
+    monkeypatch.setattr(catmdp.plot, "ANCHORS_CSV", tmp_path / "absent.csv")  # a clone without ../shared
+    paths = study.plot(tmp_path, rows, ["stack"])
+    assert paths == [str(tmp_path / "stack.png"), str(tmp_path / "stack_logx.png")]
+    assert all(os.path.getsize(p) > 0 for p in paths)
+    assert "no authors' curves at" in capsys.readouterr().err
 
 
 def test_heldout_upto_runs_the_model_after_a_step_budget(tmp_path, monkeypatch):
