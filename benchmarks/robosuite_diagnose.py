@@ -47,7 +47,7 @@ from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "theorem3"))
-    ap.add_argument("--out", help="release, trace: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
+    ap.add_argument("--out", help="release, trace, theorem3: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
