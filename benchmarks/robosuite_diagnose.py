@@ -40,7 +40,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     scripted_release,
     trace_failures,
 )
-from robosuite_bridge.study import greedy_chooser  # noqa: E402
+from robosuite_bridge.study import greedy_chooser, theorem3_text  # noqa: E402
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
@@ -103,7 +103,7 @@ def main(argv=None) -> int:
         for seed in range(a.seed0, a.seed0 + a.seeds):
             _, (pol, _) = greedy_chooser(phases, samples(seed), {}, 0.95, None, TASKS[a.task].pessimism, report=True)
             print(f"{a.task} seed {seed}: forward-moving: {pol.forward_moving}")
-            print("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
+            print(theorem3_text(pol))
         return 0
     from robosuite_bridge.tasks import TaskEnv
 

@@ -224,6 +224,11 @@ def greedy_chooser(phases, data, sources, gamma, fallback, pessimism: Pessimism 
     return choose, (pol, nfb)
 
 
+def theorem3_text(pol) -> str:
+    """A solved ``TaskPolicy``'s Theorem 3 report, indented as a run logs it at its last checkpoint."""
+    return "  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    ")
+
+
 def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism: Pessimism = NO_PESSIMISM,
              placements=None):
     """Success of the greedy policy over ``n_eps`` episodes on placements
@@ -232,7 +237,7 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
     choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, None, pessimism, report)
     if report:
         log(f"  forward-moving: {pol.forward_moving}")
-        log("  Theorem 3 report (exact=False):\n    " + str(pol.report).replace("\n", "\n    "))
+        log(theorem3_text(pol))
     wins, steps = 0, 0
     why: dict[str, int] = {}
     for j in range(n_eps):
