@@ -12,7 +12,7 @@
     # no run: a scripted grasp and release at goal + (r cos t, r sin t, dz), t the golden
     # angle x j on placement [S, B + j]: success by release height and distance from the axis
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py drop --task nut \
-        --dz=-0.03,-0.01,0,0.02 --radii 0,0.005,0.01 --episodes 12 [--placements 7,2000000]
+        --dz=-0.03,-0.01,0,0.02 --radii 0,0.005,0.01 --episodes 12 [--placements 7,2000000] [--open task]
 
     # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
     # last checkpoint unless --no-report), for runs made with --no-report
@@ -60,6 +60,9 @@ def main(argv=None) -> int:
                     help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05); "
                          "drop: the release's distances from the goal axis (default 0)")
     ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0)")
+    ap.add_argument("--open", choices=("gripper", "task"), default="gripper",
+                    help="drop: release by opening the gripper alone, or by the task's place phase's own open "
+                         "(Nut: its release hold)")
     ap.add_argument("--by-height", choices=("on", "off"), default="on", help="release: split each radius bin by dz")
     ap.add_argument("--ends", type=float, default=None, metavar="R",
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
@@ -133,11 +136,13 @@ def drop(a) -> int:
 
     at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
     env = TaskEnv(a.task, 0)
+    place = phases_for(a.task)[-1] if a.open == "task" else None
     try:
         for dz in (float(x) for x in a.dz.split(",")):
             for r in (float(x) for x in (a.radii or "0").split(",")):
                 ok = [scripted_release(env, [at[0], at[1] + j],
-                                       np.array([r * np.cos(2.39996 * j), r * np.sin(2.39996 * j), dz]))["success"]
+                                       np.array([r * np.cos(2.39996 * j), r * np.sin(2.39996 * j), dz]),
+                                       place=place)["success"]
                       for j in range(a.episodes)]
                 print(f"dz {1000 * dz:+.0f} mm, r {1000 * r:.0f} mm: {sum(ok)}/{len(ok)} placed", flush=True)
     finally:

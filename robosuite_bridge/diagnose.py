@@ -116,11 +116,14 @@ def _servo(env, target, grip: float, steps: int, tol: float = 0.002) -> np.ndarr
     return F
 
 
-def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25) -> dict:
+def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25,
+                     place: PlaceDiscretizer | None = None) -> dict:
     """A scripted grasp and release, no model: the hand goes 6 cm over the grasp point, down
     onto it, closes (8 steps), rises ``carry``, carries the grasp point to goal + ``offset``
-    (within 2 mm), then commands ``open`` for up to ``wait`` steps.  Returns robosuite's
-    success and the object - goal offset at the release (what was reached, not asked)."""
+    (within 2 mm), then commands ``open`` for up to ``wait`` steps: the gripper alone, or
+    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10).  Returns
+    robosuite's success and the object - goal offset before the release (what was reached,
+    not asked)."""
     env.reset(placement)
     _servo(env, lambda F: F[OBJ] + (0.0, 0.0, 0.06), -1.0, 25)
     _servo(env, lambda F: F[OBJ], -1.0, 15)
@@ -130,8 +133,12 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     _servo(env, lambda F: top, 1.0, 15)
     F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - offset), 1.0, 40)
     at = F[OBJ] - F[GOAL]
+    ctx: dict = {}
+    if place is not None:
+        place.start(F, ctx)
     for _ in range(wait):
-        env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+        env.step(np.array([0.0, 0.0, 0.0, -1.0]) if place is None else
+                 place.command(int(np.flatnonzero(place.still)[0]), env.feature_vector(), ctx))
         if env.success():
             break
     return {"success": bool(env.success()), "offset": at}

@@ -375,11 +375,19 @@ def _write(path, rows):
     atomic_write_bytes(Path(path), buf.getvalue().encode())
 
 
-def collect(out) -> list[dict]:
-    rows = []
-    for p in sorted(Path(out).glob("*/*/seed_*/curve.csv")):
-        with open(p, newline="") as fh:
-            rows += list(csv.DictReader(fh))
+def _read(path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def collect(out, curves=None) -> list[dict]:
+    """Every checkpoint row of OUT's runs (``OUT/<task>/<method>/seed_K/curve.csv``), and
+    with ``curves`` (a ``curves.csv``, e.g. docs/img/study_curves.csv) that file's rows of
+    the (task, method) pairs OUT has no run of."""
+    rows = [r for p in sorted(Path(out).glob("*/*/seed_*/curve.csv")) for r in _read(p)]
+    if curves is not None:
+        have = {(r["task"], r["method"]) for r in rows}
+        rows += [r for r in _read(curves) if (r["task"], r["method"]) not in have]
     return rows
 
 
@@ -522,6 +530,9 @@ def main(argv=None) -> int:
     ap.add_argument("--summary", action="store_true",
                     help="run nothing: print the table of OUT's curves of TASKS x METHODS against the authors' "
                          "(also OUT/summary.md) and write OUT/curves.csv (every curve of OUT) and the tasks' figures")
+    ap.add_argument("--curves", default=None, metavar="CSV",
+                    help="with --summary: also the rows of this curves.csv (e.g. docs/img/study_curves.csv) for the "
+                         "task/method pairs OUT has no run of")
     a = ap.parse_args(argv)
     tasks = [t for t in a.tasks.split(",") if t]
     methods = [m for m in a.methods.split(",") if m]
@@ -550,8 +561,10 @@ def main(argv=None) -> int:
                 wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
                 print(f"{t}/{m}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0
+    if a.curves is not None and not a.summary:
+        raise ConfigurationError("--curves adds a curves.csv to --summary; without it the study would run and ignore it")
     if a.summary:
-        every = collect(out)
+        every = collect(out, a.curves)
         text = summary_markdown(summary([r for r in every if r["task"] in tasks and r["method"] in methods]))
         atomic_write_bytes(out / "summary.md", (text + "\n").encode())
         print(text)

@@ -313,6 +313,23 @@ def test_study_run_on_fake_env_writes_curves(tmp_path):
     assert "| stack | compositional |" in (tmp_path / "summary.md").read_text()
     with open(tmp_path / "curves.csv") as fh:  # --summary also writes OUT's curves: all of them, not the subset
         assert len(fh.readlines()) == 1 + len(got)
+    # --curves: a saved curves.csv stands in for the pairs OUT has no run of, never for OUT's own
+    from catmdp.errors import ConfigurationError
+
+    ours = [r for r in got if r["method"] == "compositional"]
+    saved = tmp_path / "saved.csv"
+    study._write(saved, [dict(r, success_rate="1.0") for r in got] + [dict(ours[0], task="nut")])
+    new = tmp_path / "new"
+    (new / "stack").mkdir(parents=True)
+    (new / "stack" / "compositional").symlink_to(tmp_path / "stack" / "compositional")
+    both = study.collect(new, saved)
+    assert sorted({(r["task"], r["method"]) for r in both}) == [
+        ("nut", "compositional"), ("stack", "baseline"), ("stack", "compositional"), ("stack", "reuse")]
+    assert [r for r in both if r["task"] == "stack" and r["method"] == "compositional"] == ours
+    assert study.main(["--tasks", "stack,nut", "--out", str(new), "--summary", "--curves", str(saved)]) == 0
+    assert "| nut | compositional |" in (new / "summary.md").read_text()
+    with pytest.raises(ConfigurationError, match="--curves"):
+        study.main(["--out", str(new), "--curves", str(saved)])
     with pytest.raises(ValueError):
         study.sources_for("recycle", "stack", lift)
     src, frozen = study.sources_for("recycle", "can", lift)  # reach and lift fine-tuned, none frozen
