@@ -121,8 +121,7 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     """A scripted grasp and release, no model: the hand goes 6 cm over the grasp point, down
     onto it, closes (8 steps), rises ``carry``, carries the grasp point to goal + ``offset``
     (within 2 mm), then commands ``open`` for up to ``wait`` steps: the gripper alone, or
-    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10, and centring,
-    whose steps are added to ``wait``).  Returns
+    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10).  Returns
     robosuite's success and the object - goal offset before the release (what was reached,
     not asked)."""
     env.reset(placement)
@@ -137,7 +136,7 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     ctx: dict = {}
     if place is not None:
         place.start(F, ctx)
-    for _ in range(wait + (0 if place is None else place.centre_steps)):
+    for _ in range(wait):
         env.step(np.array([0.0, 0.0, 0.0, -1.0]) if place is None else
                  place.command(int(np.flatnonzero(place.still)[0]), env.feature_vector(), ctx))
         if env.success():

@@ -364,8 +364,7 @@ class PlaceDiscretizer(_Phase):
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
-        for k in ("release_at", "centre_z", "centring"):
-            ctx.pop(k, None)
+        ctx.pop("release_at", None)
 
     def command(self, a, F, ctx):
         """Action a's command.  ``open`` (no move): with ``release_hold_gain`` > 0 the hand is
@@ -374,10 +373,6 @@ class PlaceDiscretizer(_Phase):
         m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
-            if "release_at" not in ctx and self._centring(F, ctx):
-                z0 = ctx.setdefault("centre_z", F[HAND][2])
-                e = self.offset(F)[0]
-                return np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0), 1.0]
             at = ctx.setdefault("release_at", F[HAND].copy())
             if self.release_hold_gain > 0:
                 m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
@@ -385,16 +380,7 @@ class PlaceDiscretizer(_Phase):
             m[3] = -1.0
         else:
             ctx.pop("release_at", None)
-            ctx.pop("centre_z", None)
         return m
-
-    def _centring(self, F, ctx) -> bool:
-        """Whether this ``open`` is a centring step (``centre_xy``), counting it."""
-        if self.centre_xy <= 0 or ctx.get("centring", 0) >= self.centre_steps \
-                or np.hypot(*self.offset(F)[0, :2]) < self.centre_xy:
-            return False
-        ctx["centring"] = ctx.get("centring", 0) + 1
-        return True
 
     def reward(self, F, F2, succ2):
         d0 = np.linalg.norm(self.offset(F), axis=1)
@@ -426,15 +412,6 @@ class PlaceDiscretizer(_Phase):
     """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
     in z, measured on seed 4's 30k samples)."""
-    centre_xy: float = 0.0
-    """> 0: ``open`` first centres the object over the goal, grip closed: while its xy
-    offset is at least ``centre_xy`` (and for at most ``centre_steps`` steps a phase) the
-    command servoes the hand to cancel the offset, gain ``centre_gain`` over OSC's 5 cm per
-    unit command, the height held where that ``open`` began; then it releases as before.
-    Nut: scripted releases at the goal height placed the nut 12 / 11 / 8 of 12 on the axis, 5
-    mm and 1 cm off it (round 11), and the trained runs released 4.5-12 mm off (round 10)."""
-    centre_gain: float = 4.0
-    centre_steps: int = 8
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -524,7 +501,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        random_open_xy=0.05, centre_xy=0.002)
+                                        random_open_xy=0.05)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")

@@ -502,31 +502,6 @@ def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
     assert np.all(mono.q_explore(e, 0.95)[0] == 10.1)  # done: never acted in, terminal
 
 
-def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
-    P = phases_for("nut")[2]
-    OPEN = P.n_actions - 1
-    assert P.centre_xy == 0.002 and phases_for("stack")[2].centre_xy == 0 == phases_for("can")[3].centre_xy
-    goal = (0.0, 0.0, TABLE + 0.17)
-    off = fv([0.008, -0.004, 1.0], [0.008, -0.004, 0.99], 0.05, 1.0, goal)  # 8.9 mm off the axis
-    ctx: dict = {}
-    P.start(off, ctx)
-    c = P.command(OPEN, off, ctx)  # grip closed, the hand moved against the offset, height held
-    assert np.allclose(c, [-0.64, 0.32, 0.0, 1.0]) and "release_at" not in ctx
-    low = fv([0.008, -0.004, 0.99], [0.008, -0.004, 0.98], 0.05, 1.0, goal)
-    assert P.command(OPEN, low, ctx)[2] > 0  # back up to where this ``open`` began
-    P.command(0, off, ctx)  # a move between: the next ``open`` holds its own height
-    assert P.command(OPEN, low, ctx)[2] == 0.0
-    for _ in range(P.centre_steps - 3):
-        assert P.command(OPEN, off, ctx)[3] == 1.0
-    assert P.command(OPEN, off, ctx)[3] == -1.0 and "release_at" in ctx  # the phase's centring steps used up
-    ctx = {}
-    P.start(off, ctx)
-    near = fv([0.0015, 0.0, 1.0], [0.0015, 0.0, 0.99], 0.05, 1.0, goal)  # within 2 mm: release at once
-    assert P.command(OPEN, near, ctx).tolist() == [0.0, 0.0, 0.0, -1.0]
-    P.start(off, ctx)
-    assert P.command(OPEN, off, ctx)[3] == 1.0  # a new phase centres again
-
-
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
@@ -536,8 +511,7 @@ def test_can_bins_and_nominal_priors():
     assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
     nut_place = phases_for("nut")[2]
     assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 60 == can[3].horizon
-    over = (0.0, 0.0, TABLE + 0.065)  # the nut over the goal: ``open`` releases at once (no centring)
-    opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0, over), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0, over)
+    opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0)
     OPEN = nut_place.n_actions - 1
     assert np.flatnonzero(nut_place.still).tolist() == [OPEN] and nut_place.action_name(OPEN) == "open"
     assert nut_place.command(0, opened, {})[3] == 1.0  # command < 0 but never released here: hold on
@@ -545,7 +519,7 @@ def test_can_bins_and_nominal_priors():
     nut_place.start(closed, ctx)
     assert nut_place.command(0, closed, ctx)[3] == 1.0
     assert nut_place.command(OPEN, closed, ctx).tolist() == [0.0, 0.0, 0.0, -1.0]  # hand at the release point
-    drifted = fv([0, 0, 0.99], [0, 0, 0.99], 0.05, 0.8, over)
+    drifted = fv([0, 0, 0.99], [0, 0, 0.99], 0.05, 0.8)
     c = nut_place.command(OPEN, drifted, ctx)
     assert c[3] == -1.0 and c[2] > 0 and c[:2].tolist() == [0.0, 0.0]  # servoed back up to z = 1.0
     assert nut_place.command(0, drifted, ctx)[3] == -1.0  # released: the moves keep opening
