@@ -547,6 +547,8 @@ def main(argv=None) -> int:
     if not a.heldout and (a.upto is not None or a.placements is not None):
         raise ConfigurationError("--upto and --placements choose the models and placements of --heldout N; "
                                  "without it the study would run and ignore them")
+    if a.curves is not None and not a.summary:
+        raise ConfigurationError("--curves adds a curves.csv to --summary; without it the study would run and ignore it")
     if a.heldout:
         at = tuple(int(x) for x in a.placements.split(",")) if a.placements else HELDOUT
         for t in tasks:
@@ -561,8 +563,6 @@ def main(argv=None) -> int:
                 wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
                 print(f"{t}/{m}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0
-    if a.curves is not None and not a.summary:
-        raise ConfigurationError("--curves adds a curves.csv to --summary; without it the study would run and ignore it")
     if a.summary:
         every = collect(out, a.curves)
         text = summary_markdown(summary([r for r in every if r["task"] in tasks and r["method"] in methods]))

@@ -328,8 +328,9 @@ def test_study_run_on_fake_env_writes_curves(tmp_path):
     assert [r for r in both if r["task"] == "stack" and r["method"] == "compositional"] == ours
     assert study.main(["--tasks", "stack,nut", "--out", str(new), "--summary", "--curves", str(saved)]) == 0
     assert "| nut | compositional |" in (new / "summary.md").read_text()
-    with pytest.raises(ConfigurationError, match="--curves"):
-        study.main(["--out", str(new), "--curves", str(saved)])
+    for argv in ([], ["--heldout", "1"]):  # neither a run nor --heldout reads it
+        with pytest.raises(ConfigurationError, match="--curves"):
+            study.main(["--out", str(new), "--curves", str(saved), *argv])
     with pytest.raises(ValueError):
         study.sources_for("recycle", "stack", lift)
     src, frozen = study.sources_for("recycle", "can", lift)  # reach and lift fine-tuned, none frozen
