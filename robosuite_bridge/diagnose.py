@@ -134,11 +134,17 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - offset), 1.0, 40)
     at = F[OBJ] - F[GOAL]
     ctx: dict = {}
-    if place is not None:
+    if place is None:
+        def release(F):
+            return np.array([0.0, 0.0, 0.0, -1.0])
+    else:
         place.start(F, ctx)
+        opening = int(np.flatnonzero(place.still)[0])
+
+        def release(F):
+            return place.command(opening, F, ctx)
     for _ in range(wait):
-        env.step(np.array([0.0, 0.0, 0.0, -1.0]) if place is None else
-                 place.command(int(np.flatnonzero(place.still)[0]), env.feature_vector(), ctx))
+        env.step(release(env.feature_vector()))
         if env.success():
             break
     return {"success": bool(env.success()), "offset": at}
