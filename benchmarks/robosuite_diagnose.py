@@ -62,7 +62,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0)")
     ap.add_argument("--open", choices=("gripper", "task"), default="gripper",
                     help="drop: release by opening the gripper alone, or by the task's place phase's own open "
-                         "(Nut: its release hold)")
+                         "(Nut: its release hold and centring)")
     ap.add_argument("--by-height", choices=("on", "off"), default="on", help="release: split each radius bin by dz")
     ap.add_argument("--ends", type=float, default=None, metavar="R",
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "

@@ -13,7 +13,7 @@ from catmdp.errors import ConfigurationError
 from .discretize import CMD, HAND, W
 from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
-from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode
+from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode, send_command
 
 __all__ = ["release_ends", "release_offsets", "release_table", "scripted_release", "trace_failures"]
 
@@ -121,7 +121,8 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     """A scripted grasp and release, no model: the hand goes 6 cm over the grasp point, down
     onto it, closes (8 steps), rises ``carry``, carries the grasp point to goal + ``offset``
     (within 2 mm), then commands ``open`` for up to ``wait`` steps: the gripper alone, or
-    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10).  Returns
+    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10, and centring,
+    whose steps are added to ``wait``, the yaw held as in training: fix 21).  Returns
     robosuite's success and the object - goal offset before the release (what was reached,
     not asked)."""
     env.reset(placement)
@@ -143,8 +144,8 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
 
         def release(F):
             return place.command(opening, F, ctx)
-    for _ in range(wait):
-        env.step(release(env.feature_vector()))
+    for _ in range(wait + (0 if place is None else place.centre_steps)):
+        send_command(env, release(env.feature_vector()), place is not None and place.hold_yaw)
         if env.success():
             break
     return {"success": bool(env.success()), "offset": at}

@@ -118,10 +118,11 @@ class _Phase:
     """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
     goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon,
     task_reward (the bonus its reward pays on its goal), done_cell (the absorbing cell that
-    successful transitions enter, or None)."""
+    successful transitions enter, or None), hold_yaw (``TaskEnv.step``'s yaw servo off)."""
 
     horizon = 25
     done_cell: int | None = None
+    hold_yaw = False
 
     def abort(self, F, ctx) -> bool:
         return False
@@ -364,7 +365,8 @@ class PlaceDiscretizer(_Phase):
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
-        ctx.pop("release_at", None)
+        for k in ("release_at", "centre_z", "centring"):
+            ctx.pop(k, None)
 
     def command(self, a, F, ctx):
         """Action a's command.  ``open`` (no move): with ``release_hold_gain`` > 0 the hand is
@@ -373,6 +375,10 @@ class PlaceDiscretizer(_Phase):
         m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
+            if "release_at" not in ctx and self._centring(F, ctx):
+                z0 = ctx.setdefault("centre_z", F[HAND][2])
+                e = self.offset(F)[0]
+                return np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0), 1.0]
             at = ctx.setdefault("release_at", F[HAND].copy())
             if self.release_hold_gain > 0:
                 m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
@@ -380,7 +386,16 @@ class PlaceDiscretizer(_Phase):
             m[3] = -1.0
         else:
             ctx.pop("release_at", None)
+            ctx.pop("centre_z", None)
         return m
+
+    def _centring(self, F, ctx) -> bool:
+        """Whether this ``open`` is a centring step (``centre_xy``), counting it."""
+        if self.centre_xy <= 0 or ctx.get("centring", 0) >= self.centre_steps \
+                or np.hypot(*self.offset(F)[0, :2]) < self.centre_xy:
+            return False
+        ctx["centring"] = ctx.get("centring", 0) + 1
+        return True
 
     def reward(self, F, F2, succ2):
         d0 = np.linalg.norm(self.offset(F), axis=1)
@@ -412,10 +427,27 @@ class PlaceDiscretizer(_Phase):
     """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
     in z, measured on seed 4's 30k samples)."""
+    centre_xy: float = 0.0
+    """> 0: ``open`` first centres the object over the goal, grip closed: while its xy
+    offset is at least ``centre_xy`` (and for at most ``centre_steps`` steps a phase) the
+    command servoes the hand to cancel the offset, gain ``centre_gain`` over OSC's 5 cm per
+    unit command, the height held where that ``open`` began; then it releases as before.
+    Nut: scripted releases at the goal height placed the nut 12 / 11 / 8 of 12 on the axis, 5
+    mm and 1 cm off it (round 11), and the trained runs released 4.5-12 mm off (round 10);
+    with centring 12 / 12 / 12 (round 12).  Trained only with ``hold_yaw`` (fix 21)."""
+    centre_gain: float = 4.0
+    centre_steps: int = 8
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
     (xy, z) of the goal, -0.5 elsewhere."""
+    hold_yaw: bool = False
+    """With ``TaskSpec.servo_yaw``: the phase's commands hold the hand's yaw (``TaskEnv.step``)
+    instead of servoing it onto the handle while the gripper is commanded open.  Nut: the
+    servo, meant for the grasp, also turned the hand during the release, the fingers still on
+    the handle (a centred nut moved 1 cm off the axis as the hand turned 6 degrees: round
+    12).  Held alone it trained worse (round 10); held with ``centre_xy``, seeds 0-4: held-out
+    91 / 100 against fix 20's 85, no seed worse (docs, fix 21)."""
     random_open_xy: float | None = None
     """Exploration only: where set, the explorer's random draws (epsilon) include ``open``
     only in cells whose centre is within this xy distance of the goal (``random_actions``).
@@ -501,7 +533,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        random_open_xy=0.05)
+                                        random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
@@ -776,6 +808,12 @@ class PhaseExplorer:
         return int(best[0]) if rng is None else int(rng.choice(best))
 
 
+def send_command(env, cmd, hold_yaw: bool):
+    """``env.step(cmd)``, with ``hold_yaw=True`` only for a phase that holds the yaw (the Lift
+    study's envs take no such keyword)."""
+    return env.step(cmd, hold_yaw=True) if hold_yaw else env.step(cmd)
+
+
 def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
     """One episode through the phase chain: switch to phase i+1 when phase i's goal holds;
     stop at robosuite's success, a phase horizon or a phase abort.
@@ -799,7 +837,7 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
             break
         cell = int(ph.cells(F)[0])
         a = int(choose(i, cell))
-        env.step(ph.command(a, F, ctx))
+        send_command(env, ph.command(a, F, ctx), ph.hold_yaw)
         steps += 1
         t += 1
         F2 = env.feature_vector()
@@ -876,6 +914,10 @@ class Monolithic:
         i = int(np.searchsorted(self.offsets, a, side="right") - 1)
         return i, int(a - self.offsets[i])
 
+    def hold_yaw(self, a) -> bool:
+        """Whether union action a's phase holds the hand's yaw (``_Phase.hold_yaw``)."""
+        return self.phases[self.split(a)[0]].hold_yaw
+
     def command(self, a, F, ctx):
         i, b = self.split(a)
         if i != ctx.get("last_phase"):
@@ -923,7 +965,7 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
     for _ in range(horizon):
         s = int(mono.states(F[None], grow=True)[0])
         a = int(choose(s))
-        env.step(mono.command(a, F, ctx))
+        send_command(env, mono.command(a, F, ctx), mono.hold_yaw(a))
         steps += 1
         F2 = env.feature_vector()
         success = env.success()
@@ -997,13 +1039,14 @@ class TaskEnv:
     def reset(self, episode_seed=None):
         return self.inner.reset(episode_seed)
 
-    def step(self, a):
+    def step(self, a, hold_yaw: bool = False):
         """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
-        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening."""
+        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening,
+        0 with ``hold_yaw`` (the phase's ``hold_yaw``: Nut's place, whose ``open`` releases)."""
         if not self.spec.servo_yaw:
             return self.inner.step(a)
         a = np.asarray(a, dtype=np.float64)
-        rz = yaw_servo(*self._yaws()) if a[3] < 0 else 0.0
+        rz = yaw_servo(*self._yaws()) if a[3] < 0 and not hold_yaw else 0.0
         return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
 
     def yaw_error(self) -> float | None:

@@ -432,11 +432,12 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
         "lift": (1.0, True), "stack": (0.0, False), "nut": (1.0, True), "can": (1.0, True)}
 
 
-def test_task_env_servoes_the_yaw_of_an_opening_hand_only():
+def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     """Nut: while the gripper is commanded open the hand's yaw is servoed onto the handle
-    (``yaw_servo`` of ``yaw_error``) in every phase, the release included (holding it there
-    was measured and not kept: docs, round 10); a closed grip never turns."""
-    from robosuite_bridge.tasks import TASKS, TaskEnv
+    (``yaw_servo`` of ``yaw_error``: the grasp), but not in the place phase, whose ``open``
+    releases the nut (the servo turned it there: docs, rounds 10, 12 and 13); a closed grip
+    never turns."""
+    from robosuite_bridge.tasks import TASKS, Monolithic, TaskEnv, phases_for, run_task_episode
 
     class Inner:
         def step(self, a):
@@ -447,10 +448,29 @@ def test_task_env_servoes_the_yaw_of_an_opening_hand_only():
     assert env.yaw_error() == pytest.approx(0.3)
     env.step([0.1, 0.0, 0.0, -1.0])
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, pytest.approx(0.6), -1.0]
+    env.step([0.1, 0.0, 0.0, -1.0], hold_yaw=True)
+    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
     env.step([0.1, 0.0, 0.0, 1.0])
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     env.spec = TASKS["stack"]
     assert env.yaw_error() is None
+
+    phases = phases_for("nut")
+    assert [p.hold_yaw for p in phases] == [False, False, True]
+    assert not any(p.hold_yaw for t in ("stack", "can") for p in phases_for(t))
+    mono = Monolithic(phases)
+    assert [mono.hold_yaw(a) for a in mono.offsets[:3]] == [False, False, True]
+
+    class Recording(FakeStack):
+        def step(self, a, hold_yaw=False):
+            self.held.append(hold_yaw)
+            super().step(a)
+
+    for chain, held in ((phases[2:], True), (phases[:1], False)):  # place alone, reach alone
+        fake = Recording()
+        fake.held = []
+        run_task_episode(fake, chain, lambda i, c: 0, 0, record=False)
+        assert len(fake.held) == chain[0].horizon and set(fake.held) == {held}
 
 
 def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
@@ -503,6 +523,31 @@ def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
     assert np.all(mono.q_explore(e, 0.95)[0] == 10.1)  # done: never acted in, terminal
 
 
+def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
+    P = phases_for("nut")[2]
+    OPEN = P.n_actions - 1
+    assert P.centre_xy == 0.002 and phases_for("stack")[2].centre_xy == 0 == phases_for("can")[3].centre_xy
+    goal = (0.0, 0.0, TABLE + 0.17)
+    off = fv([0.008, -0.004, 1.0], [0.008, -0.004, 0.99], 0.05, 1.0, goal)  # 8.9 mm off the axis
+    ctx: dict = {}
+    P.start(off, ctx)
+    c = P.command(OPEN, off, ctx)  # grip closed, the hand moved against the offset, height held
+    assert np.allclose(c, [-0.64, 0.32, 0.0, 1.0]) and "release_at" not in ctx
+    low = fv([0.008, -0.004, 0.99], [0.008, -0.004, 0.98], 0.05, 1.0, goal)
+    assert P.command(OPEN, low, ctx)[2] > 0  # back up to where this ``open`` began
+    P.command(0, off, ctx)  # a move between: the next ``open`` holds its own height
+    assert P.command(OPEN, low, ctx)[2] == 0.0
+    for _ in range(P.centre_steps - 3):
+        assert P.command(OPEN, off, ctx)[3] == 1.0
+    assert P.command(OPEN, off, ctx)[3] == -1.0 and "release_at" in ctx  # the phase's centring steps used up
+    ctx = {}
+    P.start(off, ctx)
+    near = fv([0.0015, 0.0, 1.0], [0.0015, 0.0, 0.99], 0.05, 1.0, goal)  # within 2 mm: release at once
+    assert P.command(OPEN, near, ctx).tolist() == [0.0, 0.0, 0.0, -1.0]
+    P.start(off, ctx)
+    assert P.command(OPEN, off, ctx)[3] == 1.0  # a new phase centres again
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
@@ -512,7 +557,8 @@ def test_can_bins_and_nominal_priors():
     assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
     nut_place = phases_for("nut")[2]
     assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 60 == can[3].horizon
-    opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0)
+    over = (0.0, 0.0, TABLE + 0.065)  # the nut over the goal: ``open`` releases at once (no centring)
+    opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0, over), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0, over)
     OPEN = nut_place.n_actions - 1
     assert np.flatnonzero(nut_place.still).tolist() == [OPEN] and nut_place.action_name(OPEN) == "open"
     assert nut_place.command(0, opened, {})[3] == 1.0  # command < 0 but never released here: hold on
@@ -520,7 +566,7 @@ def test_can_bins_and_nominal_priors():
     nut_place.start(closed, ctx)
     assert nut_place.command(0, closed, ctx)[3] == 1.0
     assert nut_place.command(OPEN, closed, ctx).tolist() == [0.0, 0.0, 0.0, -1.0]  # hand at the release point
-    drifted = fv([0, 0, 0.99], [0, 0, 0.99], 0.05, 0.8)
+    drifted = fv([0, 0, 0.99], [0, 0, 0.99], 0.05, 0.8, over)
     c = nut_place.command(OPEN, drifted, ctx)
     assert c[3] == -1.0 and c[2] > 0 and c[:2].tolist() == [0.0, 0.0]  # servoed back up to z = 1.0
     assert nut_place.command(0, drifted, ctx)[3] == -1.0  # released: the moves keep opening
