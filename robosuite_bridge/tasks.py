@@ -369,9 +369,11 @@ class PlaceDiscretizer(_Phase):
             ctx.pop(k, None)
 
     def command(self, a, F, ctx):
-        """Action a's command.  ``open`` (no move): with ``release_hold_gain`` > 0 the hand is
-        servoed to where the current run of ``open`` began.  With ``hold_open``, every action
-        after the first ``open`` of the phase keeps the gripper opening."""
+        """Action a's command.  ``open`` (no move): first, with ``centre_xy`` > 0, up to
+        ``centre_steps`` centring steps a phase (grip closed); then, with ``release_hold_gain``
+        > 0, the hand is servoed to where the current run of ``open`` began.  With
+        ``hold_open``, every action after the first release of the phase keeps the gripper
+        opening."""
         m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
