@@ -138,14 +138,16 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     if place is None:
         def release(F):
             return np.array([0.0, 0.0, 0.0, -1.0])
+        hold_yaw, steps = False, wait
     else:
         place.start(F, ctx)
         opening = int(np.flatnonzero(place.still)[0])
 
         def release(F):
             return place.command(opening, F, ctx)
-    for _ in range(wait + (0 if place is None else place.centre_steps)):
-        send_command(env, release(env.feature_vector()), place is not None and place.hold_yaw)
+        hold_yaw, steps = place.hold_yaw, wait + place.centre_steps
+    for _ in range(steps):
+        send_command(env, release(env.feature_vector()), hold_yaw)
         if env.success():
             break
     return {"success": bool(env.success()), "offset": at}
