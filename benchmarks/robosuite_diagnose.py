@@ -7,7 +7,7 @@
     # the final model's evaluation episodes: outcomes, where the phase first opened (and the
     # hand's yaw error to the nut's handle), the failing ones' last steps of the phase
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py trace --out DIR --task can \
-        --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20]
+        --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20] [--upto STEPS]
 
     # no run: a scripted grasp and release at goal + (r cos t, r sin t, dz), t the golden
     # angle x j on placement [S, B + j]: success by release height and distance from the axis
@@ -40,7 +40,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     scripted_release,
     trace_failures,
 )
-from robosuite_bridge.study import greedy_chooser, theorem3_text  # noqa: E402
+from robosuite_bridge.study import first_steps, greedy_chooser, theorem3_text  # noqa: E402
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
@@ -56,6 +56,9 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--placements", default=None, metavar="S,B", help="trace: [S, B + j] (default: the seed's own, S=seed, B=1000000)")
     ap.add_argument("--last", type=int, default=20)
+    ap.add_argument("--upto", type=int, default=None, metavar="STEPS",
+                    help="release, trace, theorem3: the runs' models after their first STEPS training steps "
+                         "(a checkpoint's model when STEPS is its step count) instead of their final ones")
     ap.add_argument("--radii", default=None, metavar="R1,R2,...",
                     help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05); "
                          "drop: the release's distances from the goal axis (default 0)")
@@ -77,6 +80,8 @@ def main(argv=None) -> int:
 
     def samples(seed):
         path = runs / f"seed_{seed}" / "samples.npz"
+        if a.upto is not None:
+            return first_steps(path.parent, a.upto)
         if not path.exists():
             raise FileNotFoundError(f"{path}: no finished compositional run of {a.task} seed {seed}")
         return TaskSamples.load(path)
