@@ -797,6 +797,7 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     import runpy
     from pathlib import Path
 
+    from catmdp.errors import ConfigurationError
     from robosuite_bridge import study
     from robosuite_bridge.diagnose import release_offsets
 
@@ -819,6 +820,12 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     assert sum(int(line.rsplit(": ", 1)[1]) for line in out[k + 1:]) == failed and len(out[k + 1:]) == 5
     with pytest.raises(FileNotFoundError, match="seed_2.*no finished compositional run of stack seed 2"):
         main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "3"])
+    runs = [tmp_path / "stack" / "compositional" / f"seed_{s}" for s in (0, 1)]
+    early = sum(len(release_offsets(study.first_steps(r, 150), phases_for("stack"))[1]) for r in runs)
+    assert main(["release", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--upto", "150"]) == 0
+    assert capsys.readouterr().out.startswith(f"stack: {early} episodes with an open") and early < n
+    with pytest.raises(ConfigurationError, match="fewer than 10000"):
+        main(["theorem3", "--out", str(tmp_path), "--task", "stack", "--seeds", "1", "--upto", "10000"])
     assert main(["theorem3", "--out", str(tmp_path), "--task", "stack", "--seeds", "2"]) == 0
     out = capsys.readouterr().out
     assert [line for line in out.splitlines() if line.startswith("stack seed")] == [
