@@ -130,10 +130,6 @@ class _Phase:
     def start(self, F, ctx) -> None:
         pass
 
-    def executed(self, a, ctx) -> int:
-        """The action the phase executes, and its samples record, when ``a`` is chosen: ``a``."""
-        return int(a)
-
 
 @dataclass(frozen=True)
 class ReachPhase(_Phase):
@@ -376,9 +372,9 @@ class PlaceDiscretizer(_Phase):
         """Action a's command.  ``open`` (no move): first, with ``centre_xy`` > 0, up to
         ``centre_steps`` centring steps a phase (grip closed); then, with ``release_hold_gain``
         > 0, the hand is servoed to where the current run of ``open`` began.  With
-        ``hold_open``, every action after the first release of the phase is ``open``
-        (``executed``)."""
-        m = self.moves[self.executed(a, ctx)].copy()
+        ``hold_open``, every action after the first release of the phase keeps the gripper
+        opening."""
+        m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
             if "release_at" not in ctx and self._centring(F, ctx):
@@ -388,15 +384,12 @@ class PlaceDiscretizer(_Phase):
             at = ctx.setdefault("release_at", F[HAND].copy())
             if self.release_hold_gain > 0:
                 m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
+        elif self.hold_open and "release_at" in ctx:
+            m[3] = -1.0
         else:
             ctx.pop("release_at", None)
             ctx.pop("centre_z", None)
         return m
-
-    def executed(self, a, ctx) -> int:
-        """``open`` once the phase has released, with ``hold_open`` (the release is committed);
-        otherwise ``a``."""
-        return self.n_actions - 1 if self.hold_open and "release_at" in ctx else int(a)
 
     def _centring(self, F, ctx) -> bool:
         """Whether this ``open`` is a centring step (``centre_xy``), counting it."""
@@ -422,22 +415,20 @@ class PlaceDiscretizer(_Phase):
         return bool(F[5] < F[TABLE] + self.fall_z)
 
     hold_open: bool = False
-    """Once ``open`` has released in the phase, every later action is ``open`` (``executed``:
-    the gripper keeps opening, the hand held at the release point, and the samples record
-    ``open``).  Nut: the released nut needs several steps to slide down the peg, and
-    re-closing on the handle stopped it (0 successes in 274 training episodes, 21 of them
-    opening inside the release box).  Until fix 22 the moves after the release moved the
-    hand, gripper opening, and were recorded as moves: in the cells where the gripper
-    command was still above 0 (5 steps after a release) they were the moves' samples too,
-    and one such sample (-x, into the released cell) outvalued ``open`` at the release
-    cell, so the evaluated policy cycled there with the grip closed (seed 8 at 25k: 10 of
-    10 place horizons; docs, round 14).  The commitment is the first ``open``, not
+    """Once ``open`` has been commanded in the phase, the moves keep the gripper opening
+    instead of closing it again.  Nut: the released nut needs several steps to slide down
+    the peg, and re-closing on the handle stopped it (0 successes in 274 training episodes,
+    21 of them opening inside the release box).  The commitment is the first ``open``, not
     the gripper command's sign (as first built): the gripper command moves 0.2 per step, so
     ``open`` from a closed grip took 5 steps to reach 0, the hand drifted out of the release
     cell on 21% of those steps and the moves there re-closed the grip (traced: 8 of 10
     evaluation failures of seed 4 at 30k); and 5% of Nut's place phases began with the
     command still below 0 (the nut is raised while the gripper closes), where the moves
-    opened a grip that had never been released."""
+    opened a grip that had never been released.  The moves after the release are recorded
+    as moves: while the gripper command is still above 0 (5 steps) they are samples of the
+    closed-grip cells' moves too (0.3-1% of them; one made a value trap at a checkpoint:
+    docs, round 14); executing and recording them as ``open`` (fix 22) placed fewer
+    held-out nuts on ten seeds (162 / 200 against 177): not kept."""
     release_hold_gain: float = 0.0
     """> 0: ``open`` servos the hand to the release point (as Lift's ``xy_hold_gain``):
     with command 0 robosuite's OSC drifts (Nut: 90th percentile 6.5 mm per ``open`` step
@@ -851,7 +842,7 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
             reason = f"{ph.name}_abort"
             break
         cell = int(ph.cells(F)[0])
-        a = ph.executed(choose(i, cell), ctx)
+        a = int(choose(i, cell))
         send_command(env, ph.command(a, F, ctx), ph.hold_yaw)
         steps += 1
         t += 1
@@ -933,17 +924,11 @@ class Monolithic:
         """Whether union action a's phase holds the hand's yaw (``_Phase.hold_yaw``)."""
         return self.phases[self.split(a)[0]].hold_yaw
 
-    def executed(self, a, F, ctx) -> int:
-        """The union action executed (and recorded) for ``a``: its phase's ``executed``, that
-        phase started first if the last action was another phase's."""
+    def command(self, a, F, ctx):
         i, b = self.split(a)
         if i != ctx.get("last_phase"):
             self.phases[i].start(F, ctx)
             ctx["last_phase"] = i
-        return int(self.offsets[i]) + self.phases[i].executed(b, ctx)
-
-    def command(self, a, F, ctx):
-        i, b = self.split(self.executed(a, F, ctx))
         return self.phases[i].command(b, F, ctx)
 
     def reward(self, F, F2, succ2):
@@ -985,7 +970,7 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
     success, steps, reason = False, 0, "horizon"
     for _ in range(horizon):
         s = int(mono.states(F[None], grow=True)[0])
-        a = mono.executed(choose(s), F, ctx)
+        a = int(choose(s))
         send_command(env, mono.command(a, F, ctx), mono.hold_yaw(a))
         steps += 1
         F2 = env.feature_vector()

@@ -117,7 +117,7 @@ class FakeStack:
         self.hand = self.obj + np.array([-0.06, 0.0, 0.1])
         self.cmd, self.grasp, self.done = -1.0, 0, False
 
-    def step(self, a, hold_yaw=False):  # no yaw here
+    def step(self, a):
         a = np.asarray(a, float)
         self.hand = self.hand + 0.02 * a[:3]
         self.hand[2] = max(self.hand[2], TABLE + 0.005)
@@ -548,31 +548,6 @@ def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
     assert P.command(OPEN, off, ctx)[3] == 1.0  # a new phase centres again
 
 
-def test_nut_records_every_action_after_the_release_as_open():
-    """Fix 22: once Nut's place has released, the moves are executed as ``open`` and the
-    samples record ``open`` (they were moves' samples in the cells not yet released); the
-    centring steps do not commit, and Stack's place records its moves as chosen."""
-    for task, committed in (("nut", True), ("stack", False)):
-        P = phases_for(task)[2]
-        OPEN = P.n_actions - 1
-        chosen: list[int] = []
-
-        def choose(i, c, chosen=chosen, OPEN=OPEN):  # ``open`` ten times, then +x
-            chosen.append(OPEN if len(chosen) < 10 else 0)
-            return chosen[-1]
-        d, *_ = run_task_episode(FakeStack(), [P], choose, 3)
-        first = int(np.flatnonzero(d.action == OPEN)[0])
-        assert first == 0 and len(d) > 12
-        assert np.all(d.action[10:] == (OPEN if committed else 0))
-    mono = Monolithic(phases_for("nut"))
-    F = fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0, (0.0, 0.0, 1.0))  # over the goal: no centring
-    o, ctx = int(mono.offsets[2]), {}
-    assert mono.executed(o, F, ctx) == o  # a move before the release
-    mono.command(o + OPEN, F, ctx)
-    assert mono.executed(o + 3, F, ctx) == o + OPEN and mono.executed(1, F, ctx) == 1
-    assert mono.executed(o + 3, F, ctx) == o + 3  # a new place phase starts unreleased
-
-
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
@@ -594,8 +569,7 @@ def test_can_bins_and_nominal_priors():
     drifted = fv([0, 0, 0.99], [0, 0, 0.99], 0.05, 0.8, over)
     c = nut_place.command(OPEN, drifted, ctx)
     assert c[3] == -1.0 and c[2] > 0 and c[:2].tolist() == [0.0, 0.0]  # servoed back up to z = 1.0
-    assert nut_place.executed(0, ctx) == OPEN  # released: every action is ``open`` (fix 22)
-    assert nut_place.command(0, drifted, ctx).tolist() == c.tolist()
+    assert nut_place.command(0, drifted, ctx)[3] == -1.0  # released: the moves keep opening
     nut_place.start(closed, ctx)
     assert nut_place.command(0, closed, ctx)[3] == 1.0  # a new place phase starts unreleased
     stack_place = phases_for("stack")[2]
