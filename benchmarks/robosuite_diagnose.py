@@ -5,7 +5,7 @@
     # ... and where the failed releases within 15 mm of the axis ended (the object's final dz)
     python benchmarks/robosuite_diagnose.py release --out DIR --task nut --seeds 5 --ends 0.015
     # the final model's evaluation episodes: outcomes, where the phase first opened (and the
-    # hand's yaw error to the nut's handle), the failing ones' last steps of the phase
+    # hand's yaw error to the nut's handle, the object's tilt), the failing ones' last steps of the phase
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py trace --out DIR --task can \
         --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20] [--upto STEPS]
 
@@ -127,7 +127,8 @@ def main(argv=None) -> int:
         rel = r["release"]
         at = "" if rel is None else (f"; first open at xy {1000 * np.hypot(*rel['offset'][:2]):.1f} mm, "
                                      f"dz {1000 * rel['offset'][2]:.1f} mm" +
-                                     ("" if rel["yaw"] is None else f", yaw error {np.degrees(rel['yaw']):.1f} deg"))
+                                     ("" if rel["yaw"] is None else f", yaw error {np.degrees(rel['yaw']):.1f} deg") +
+                                     ("" if rel["tilt"] is None else f", tilt {rel['tilt']:.1f} deg"))
         print(f"episode {r['episode']}: {r['reason']} after {r['steps']} steps{at}")
         for line in r["trace"]:
             print("  " + line)

@@ -74,8 +74,8 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
                    pessimism: Pessimism = NO_PESSIMISM, last: int = 20) -> list[dict]:
     """Run the evaluated policy (``study.evaluate``'s) on ``n_eps`` placements ``[p0, p1 +
     j]``; for each episode the outcome, where ``phase`` first commanded ``open`` (no hand
-    motion: ``release``, the object - goal offset and the env's ``yaw_error`` if it has one,
-    or None), and for the failures the last ``last`` steps of ``phase``: offsets, finger
+    motion: ``release``, the object - goal offset, the env's ``yaw_error`` and ``tilt`` if it
+    has them, or None), and for the failures the last ``last`` steps of ``phase``: offsets, finger
     width and command, cell, action, that pair's sample count ``n``, the fraction of its
     samples that stayed in the cell, and the model's value."""
     P = phases[phase]
@@ -93,7 +93,8 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
             F = env.feature_vector()
             off = F[OBJ] - F[GOAL]
             if still[a] and not release:
-                release.update(offset=off, yaw=getattr(env, "yaw_error", lambda: None)())
+                release.update(offset=off, yaw=getattr(env, "yaw_error", lambda: None)(),
+                               tilt=getattr(env, "tilt", lambda: None)())
             k = index.get((c, a))
             steps.append(f"obj-goal {np.round(off, 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
                          f"w {F[W]:.3f} cmd {F[CMD]:.2f} cell {c} {P.action_name(a)} "

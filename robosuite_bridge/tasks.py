@@ -1086,6 +1086,10 @@ class TaskEnv:
         """The object body's z axis in the world frame."""
         return self.env.sim.data.body_xmat[self._obj_body()].reshape(3, 3)[:, 2].copy()
 
+    def tilt(self) -> float:
+        """The object's tilt: the angle (degrees) of its body z axis from the vertical."""
+        return float(np.degrees(np.arccos(np.clip(self._obj_axis()[2], -1.0, 1.0))))
+
     def yaw_error(self) -> float | None:
         """The hand's yaw error to the handle's axis (``yaw_error``, rad), or None without
         ``servo_yaw``."""

@@ -464,6 +464,7 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
     env.step([0.1, 0.0, 0.0, 1.0], hold_yaw=True)
     assert env.inner.sent[3:5].tolist() == [0.0, 0.0]
+    assert env.tilt() == pytest.approx(np.degrees(0.1))
     env.spec = TASKS["stack"]
     assert env.yaw_error() is None
     with pytest.raises(ConfigurationError, match="stack"):
@@ -768,7 +769,8 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
     data = TaskSamples.load(tmp_path / "b" / "stack" / "compositional" / "seed_0" / "samples.npz")
     placed = trace_failures(FakeStack(), phases, data, 2, 3, (0, 1_000_000), last=4)
     won = [r["release"] for r in placed if r["success"]]  # each success released the cube; FakeStack has no yaw
-    assert won and all(rel["yaw"] is None and np.hypot(*rel["offset"][:2]) < 0.015 for rel in won)
+    assert won and all(rel["yaw"] is None and rel["tilt"] is None and np.hypot(*rel["offset"][:2]) < 0.015
+                       for rel in won)
 
 
 def test_scripted_release_succeeds_over_the_goal_only():
