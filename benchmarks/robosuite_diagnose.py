@@ -7,7 +7,7 @@
     # the final model's evaluation episodes: outcomes, where the phase first opened (and the
     # hand's yaw error to the nut's handle, the object's tilt), the failing ones' last steps of the phase
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py trace --out DIR --task can \
-        --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20] [--upto STEPS] [--level GAIN]
+        --seed 4 --phase 1 --episodes 10 [--placements 7,2000000] [--last 20] [--upto STEPS]
 
     # no run: a scripted grasp and release at goal + (r cos t, r sin t, dz), t the golden
     # angle x j on placement [S, B + j]: success by release height and distance from the axis
@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402
+from catmdp.errors import run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
     release_ends,
     release_offsets,
@@ -42,7 +41,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     trace_failures,
 )
 from robosuite_bridge.study import first_steps, greedy_chooser, theorem3_text  # noqa: E402
-from robosuite_bridge.tasks import TASKS, PlaceDiscretizer, TaskSamples, phases_for  # noqa: E402
+from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -71,15 +70,12 @@ def main(argv=None) -> int:
     ap.add_argument("--ends", type=float, default=None, metavar="R",
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
                          "object's dz to the goal after their last place step")
-    ap.add_argument("--level", type=float, default=None, metavar="GAIN",
-                    help="trace, drop: the place phase's levelling gain instead of the task's "
-                         "(PlaceDiscretizer.level_gain; 0: off, as before fix 23)")
     a = ap.parse_args(argv)
     if a.what == "drop":
         return drop(a)
     if a.out is None:
         ap.error(f"{a.what} needs --out (a study directory)")
-    phases = task_phases(a)
+    phases = phases_for(a.task)
     runs = Path(a.out) / a.task / "compositional"
 
     def samples(seed):
@@ -140,24 +136,13 @@ def main(argv=None) -> int:
     return 0
 
 
-def task_phases(a) -> tuple:
-    """The task's phases, the last one's ``level_gain`` replaced by ``--level`` if given."""
-    phases = phases_for(a.task)
-    if a.level is None:
-        return phases
-    P = phases[-1]
-    if not isinstance(P, PlaceDiscretizer):
-        raise ConfigurationError(f"--level needs a place phase last, not {P.name}")
-    return phases_for(a.task, **{P.name: replace(P, level_gain=a.level)})
-
-
 def drop(a) -> int:
     """The ``drop`` command: ``scripted_release`` over the grid of --dz x --radii."""
     from robosuite_bridge.tasks import TaskEnv
 
     at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
     env = TaskEnv(a.task, 0)
-    place = task_phases(a)[-1] if a.open == "task" else None
+    place = phases_for(a.task)[-1] if a.open == "task" else None
     try:
         for dz in (float(x) for x in a.dz.split(",")):
             for r in (float(x) for x in (a.radii or "0").split(",")):

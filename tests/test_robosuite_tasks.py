@@ -825,17 +825,6 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     with pytest.raises(SystemExit):
         main(["theorem3", "--task", "stack"])  # no --out
     assert "theorem3 needs --out" in capsys.readouterr().err
-    # --level: the place phase's levelling gain replaced (0: the controller before fix 23), nothing else
-    import argparse
-    from dataclasses import replace
-
-    task_phases = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["task_phases"]
-    assert task_phases(argparse.Namespace(task="nut", level=None)) == phases_for("nut")
-    off = task_phases(argparse.Namespace(task="nut", level=0.0))
-    assert off[-1].level_gain == 0.0 and phases_for("nut")[-1].level_gain > 0 and off[:-1] == phases_for("nut")[:-1]
-    assert replace(off[-1], level_gain=phases_for("nut")[-1].level_gain) == phases_for("nut")[-1]
-    with pytest.raises(ConfigurationError, match="place phase last, not lift"):
-        task_phases(argparse.Namespace(task="lift", level=0.0))
     with pytest.raises(ValueError, match="place phase last, not lift"):
         release_offsets(TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz"),
                         phases_for("lift"))
