@@ -13,16 +13,7 @@ from catmdp.errors import ConfigurationError
 from .discretize import CMD, HAND, W
 from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
-from .tasks import (
-    GOAL,
-    OBJ,
-    PlaceDiscretizer,
-    TaskSamples,
-    _Phase,
-    phase_estimate,
-    run_task_episode,
-    send_command,
-)
+from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode, send_command
 
 __all__ = ["release_ends", "release_offsets", "release_table", "scripted_release", "trace_failures"]
 
@@ -148,16 +139,16 @@ def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25
     if place is None:
         def release(F):
             return np.array([0.0, 0.0, 0.0, -1.0])
-        servos, steps = _Phase(), wait
+        hold_yaw, steps = False, wait
     else:
         place.start(F, ctx)
         opening = int(np.flatnonzero(place.still)[0])
 
         def release(F):
             return place.command(opening, F, ctx)
-        servos, steps = place, wait + place.centre_steps
+        hold_yaw, steps = place.hold_yaw, wait + place.centre_steps
     for _ in range(steps):
-        send_command(env, release(env.feature_vector()), servos)
+        send_command(env, release(env.feature_vector()), hold_yaw)
         if env.success():
             break
     return {"success": bool(env.success()), "offset": at}

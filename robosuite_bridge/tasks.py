@@ -39,7 +39,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo", "level_servo"]
+           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo"]
 
 N_TASK_FEAT = 15
 OBJ = slice(3, 6)
@@ -114,26 +114,15 @@ def yaw_servo(hand_yaw, target_yaw, gain: float = 0.5) -> float:
 
 
 # ------------------------------------------------------------- phases
-def level_servo(axis, gain: float) -> tuple[float, float]:
-    """Normalized (rx, ry) rotation commands turning ``axis`` (a unit vector) upright: the
-    rotation vector axis x e_z (its length the sine of the tilt) times ``gain`` over
-    OSC_POSE's 0.5 rad per unit command, clipped to [-1, 1]."""
-    e = np.cross(np.asarray(axis, dtype=np.float64), [0.0, 0.0, 1.0])
-    r = np.clip(gain * e[:2] / 0.5, -1.0, 1.0)
-    return float(r[0]), float(r[1])
-
-
 class _Phase:
     """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
     goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon,
     task_reward (the bonus its reward pays on its goal), done_cell (the absorbing cell that
-    successful transitions enter, or None), hold_yaw (``TaskEnv.step``'s yaw servo off),
-    level_gain (``TaskEnv.step``'s levelling servo, 0 = off)."""
+    successful transitions enter, or None), hold_yaw (``TaskEnv.step``'s yaw servo off)."""
 
     horizon = 25
     done_cell: int | None = None
     hold_yaw = False
-    level_gain = 0.0
 
     def abort(self, F, ctx) -> bool:
         return False
@@ -465,14 +454,6 @@ class PlaceDiscretizer(_Phase):
     the handle (a centred nut moved 1 cm off the axis as the hand turned 6 degrees: round
     12).  Held alone it trained worse (round 10); held with ``centre_xy``, seeds 0-4: held-out
     91 / 100 against fix 20's 85, no seed worse (docs, fix 21)."""
-    level_gain: float = 0.0
-    """> 0 (with ``TaskSpec.servo_yaw``, OSC_POSE): while the grip is commanded closed, the
-    hand's roll and pitch servo the object's axis upright (``TaskEnv.step``'s ``level``, gain
-    over OSC_POSE's 0.5 rad per unit command), so the carried object stays level, which the
-    place state takes for granted (it has no orientation).  Nut: held by its handle, 6 cm
-    from the ring, the nut pitched in the grip during the carry; on fix 21's seed 7 (20
-    held-out placements) 6 of the 8 releases pitched more than 7 degrees failed, jammed part
-    way down the peg at 13-53 degrees, and none of the 11 below 6 degrees did (docs, round 15)."""
     random_open_xy: float | None = None
     """Exploration only: where set, the explorer's random draws (epsilon) include ``open``
     only in cells whose centre is within this xy distance of the goal (``random_actions``).
@@ -558,8 +539,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
-                                        level_gain=1.0)
+                                        random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
@@ -834,12 +814,10 @@ class PhaseExplorer:
         return int(best[0]) if rng is None else int(rng.choice(best))
 
 
-def send_command(env, cmd, phase):
-    """``env.step(cmd)`` under ``phase``'s servos: ``hold_yaw=True`` only for a phase that
-    holds the yaw, ``level=`` only for one that levels the object (the Lift study's envs take
-    no such keyword)."""
-    kw = {k: v for k, v in (("hold_yaw", phase.hold_yaw), ("level", phase.level_gain)) if v}
-    return env.step(cmd, **kw)
+def send_command(env, cmd, hold_yaw: bool):
+    """``env.step(cmd)``, with ``hold_yaw=True`` only for a phase that holds the yaw (the Lift
+    study's envs take no such keyword)."""
+    return env.step(cmd, hold_yaw=True) if hold_yaw else env.step(cmd)
 
 
 def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
@@ -865,7 +843,7 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
             break
         cell = int(ph.cells(F)[0])
         a = int(choose(i, cell))
-        send_command(env, ph.command(a, F, ctx), ph)
+        send_command(env, ph.command(a, F, ctx), ph.hold_yaw)
         steps += 1
         t += 1
         F2 = env.feature_vector()
@@ -942,9 +920,9 @@ class Monolithic:
         i = int(np.searchsorted(self.offsets, a, side="right") - 1)
         return i, int(a - self.offsets[i])
 
-    def phase_of(self, a):
-        """Union action a's phase (whose servos ``send_command`` applies)."""
-        return self.phases[self.split(a)[0]]
+    def hold_yaw(self, a) -> bool:
+        """Whether union action a's phase holds the hand's yaw (``_Phase.hold_yaw``)."""
+        return self.phases[self.split(a)[0]].hold_yaw
 
     def command(self, a, F, ctx):
         i, b = self.split(a)
@@ -993,7 +971,7 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
     for _ in range(horizon):
         s = int(mono.states(F[None], grow=True)[0])
         a = int(choose(s))
-        send_command(env, mono.command(a, F, ctx), mono.phase_of(a))
+        send_command(env, mono.command(a, F, ctx), mono.hold_yaw(a))
         steps += 1
         F2 = env.feature_vector()
         success = env.success()
@@ -1067,20 +1045,15 @@ class TaskEnv:
     def reset(self, episode_seed=None):
         return self.inner.reset(episode_seed)
 
-    def step(self, a, hold_yaw: bool = False, level: float = 0.0):
+    def step(self, a, hold_yaw: bool = False):
         """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
-        (dx, dy, dz, rx, ry, rz, gripper), rz = ``yaw_servo`` to the handle while opening,
-        0 with ``hold_yaw`` (the phase's ``hold_yaw``: Nut's place, whose ``open`` releases);
-        (rx, ry) = ``level_servo`` of the object's axis with ``level`` > 0 while the grip is
-        commanded closed, else 0."""
+        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening,
+        0 with ``hold_yaw`` (the phase's ``hold_yaw``: Nut's place, whose ``open`` releases)."""
         if not self.spec.servo_yaw:
-            if level:
-                raise ConfigurationError(f"task {self.spec.name!r}: levelling needs OSC_POSE (servo_yaw)")
             return self.inner.step(a)
         a = np.asarray(a, dtype=np.float64)
         rz = yaw_servo(*self._yaws()) if a[3] < 0 and not hold_yaw else 0.0
-        rx, ry = level_servo(self._obj_axis(), level) if level > 0 and a[3] > 0 else (0.0, 0.0)
-        return self.inner.step(np.array([a[0], a[1], a[2], rx, ry, rz, a[3]]))
+        return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
 
     def _obj_axis(self) -> np.ndarray:
         """The object body's z axis in the world frame."""

@@ -12,7 +12,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from catmdp.errors import ConfigurationError
 from robosuite_bridge.samples import Pessimism, estimate
 from robosuite_bridge.tasks import (
     N_TASK_FEAT,
@@ -315,6 +314,7 @@ def test_study_run_on_fake_env_writes_curves(tmp_path):
     with open(tmp_path / "curves.csv") as fh:  # --summary also writes OUT's curves: all of them, not the subset
         assert len(fh.readlines()) == 1 + len(got)
     # --curves: a saved curves.csv stands in for the pairs OUT has no run of, never for OUT's own
+    from catmdp.errors import ConfigurationError
 
     ours = [r for r in got if r["method"] == "compositional"]
     saved = tmp_path / "saved.csv"
@@ -436,7 +436,7 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     """Nut: while the gripper is commanded open the hand's yaw is servoed onto the handle
     (``yaw_servo`` of ``yaw_error``: the grasp), but not in the place phase, whose ``open``
     releases the nut (the servo turned it there: docs, rounds 10, 12 and 13); a closed grip
-    never turns.  Nut's place also levels the carried nut while the grip is closed."""
+    never turns."""
     from robosuite_bridge.tasks import TASKS, Monolithic, TaskEnv, phases_for, run_task_episode
 
     class Inner:
@@ -452,37 +452,23 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
     env.step([0.1, 0.0, 0.0, 1.0])
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-    # the levelling servo (Nut's place, fix 23): a nut pitched 0.1 rad about the world x axis
-    # (its axis (0, -sin, cos)) is turned back by rx = -sin(0.1) / 0.5 while the grip is
-    # commanded closed, not while it opens, and never without ``level``
-    env._obj_axis = lambda: np.array([0.0, -np.sin(0.1), np.cos(0.1)])
-    env.step([0.1, 0.0, 0.0, 1.0], hold_yaw=True, level=1.0)
-    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, pytest.approx(-np.sin(0.1) / 0.5), 0.0, 0.0, 1.0]
-    env.step([0.1, 0.0, 0.0, 1.0], hold_yaw=True, level=10.0)
-    assert env.inner.sent[3] == -1.0  # clipped
-    env.step([0.1, 0.0, 0.0, -1.0], hold_yaw=True, level=1.0)
-    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
-    env.step([0.1, 0.0, 0.0, 1.0], hold_yaw=True)
-    assert env.inner.sent[3:5].tolist() == [0.0, 0.0]
+    env._obj_axis = lambda: np.array([0.0, -np.sin(0.1), np.cos(0.1)])  # pitched 0.1 rad about x
     assert env.tilt() == pytest.approx(np.degrees(0.1))
     env.spec = TASKS["stack"]
     assert env.yaw_error() is None
-    with pytest.raises(ConfigurationError, match="stack"):
-        env.step([0.1, 0.0, 0.0, 1.0], level=1.0)
 
     phases = phases_for("nut")
     assert [p.hold_yaw for p in phases] == [False, False, True]
-    assert [p.level_gain for p in phases] == [0.0, 0.0, 1.0]
-    assert not any(p.hold_yaw or p.level_gain for t in ("stack", "can") for p in phases_for(t))
+    assert not any(p.hold_yaw for t in ("stack", "can") for p in phases_for(t))
     mono = Monolithic(phases)
-    assert [mono.phase_of(a) for a in mono.offsets[:3]] == list(phases)
+    assert [mono.hold_yaw(a) for a in mono.offsets[:3]] == [False, False, True]
 
     class Recording(FakeStack):
-        def step(self, a, hold_yaw=False, level=0.0):
-            self.held.append((hold_yaw, level))
+        def step(self, a, hold_yaw=False):
+            self.held.append(hold_yaw)
             super().step(a)
 
-    for chain, held in ((phases[2:], (True, 1.0)), (phases[:1], (False, 0.0))):  # place alone, reach alone
+    for chain, held in ((phases[2:], True), (phases[:1], False)):  # place alone, reach alone
         fake = Recording()
         fake.held = []
         run_task_episode(fake, chain, lambda i, c: 0, 0, record=False)
