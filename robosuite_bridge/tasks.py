@@ -374,13 +374,14 @@ class PlaceDiscretizer(_Phase):
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
-        for k in ("release_at", "centre_z", "centring", "level_at", "levelling"):
+        for k in ("release_at", "centre_z", "centring", "level_z", "levelling"):
             ctx.pop(k, None)
 
     def command(self, a, F, ctx):
         """Action a's command.  ``open`` (no move): first, with ``level_steps`` > 0, up to
-        that many levelling steps a phase (grip closed, the hand held where they began; a
-        5-D command whose last entry is ``TaskEnv.step``'s levelling gain); then, with
+        that many levelling steps a phase (grip closed, xy servoed as in centring, the height
+        held where they began; a 5-D command whose last entry is ``TaskEnv.step``'s levelling
+        gain); then, with
         ``centre_xy`` > 0, up to ``centre_steps`` centring steps a phase (grip closed); then,
         with ``release_hold_gain`` > 0, the hand is servoed to where the current run of
         ``open`` began.  With ``hold_open``, every action after the first release of the
@@ -390,8 +391,10 @@ class PlaceDiscretizer(_Phase):
         if not np.any(m[:3]):
             if "release_at" not in ctx and ctx.get("levelling", 0) < self.level_steps:
                 ctx["levelling"] = ctx.get("levelling", 0) + 1
-                at = ctx.setdefault("level_at", F[HAND].copy())
-                return np.r_[np.clip(2.0 * (at - F[HAND]) / 0.05, -1.0, 1.0), 1.0, self.level_gain]
+                z0 = ctx.setdefault("level_z", F[HAND][2])
+                e = self.offset(F)[0]
+                return np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0), 1.0,
+                             self.level_gain]
             if "release_at" not in ctx and self._centring(F, ctx):
                 z0 = ctx.setdefault("centre_z", F[HAND][2])
                 e = self.offset(F)[0]
@@ -402,7 +405,7 @@ class PlaceDiscretizer(_Phase):
         elif self.hold_open and "release_at" in ctx:
             m[3] = -1.0
         else:
-            for k in ("release_at", "centre_z", "level_at"):
+            for k in ("release_at", "centre_z", "level_z"):
                 ctx.pop(k, None)
         return m
 
@@ -470,9 +473,12 @@ class PlaceDiscretizer(_Phase):
     12).  Held alone it trained worse (round 10); held with ``centre_xy``, seeds 0-4: held-out
     91 / 100 against fix 20's 85, no seed worse (docs, fix 21)."""
     level_steps: int = 0
-    """> 0 (with ``TaskSpec.servo_yaw``, OSC_POSE): ``open`` first holds the hand, grip
-    closed, for up to this many steps a phase while its roll and pitch turn the object's
-    axis upright (``level_servo``, gain ``level_gain``), then centres and releases.  The
+    """> 0 (with ``TaskSpec.servo_yaw``, OSC_POSE): ``open`` first, for up to this many
+    steps a phase, turns the object's axis upright by the hand's roll and pitch
+    (``level_servo``, gain ``level_gain``), grip closed, the object servoed over the goal as
+    in centring (the rotation alone moved the nut out of the release cell: evaluated on fix
+    21's seed 7, 12 / 20 held-out placements against 13 without levelling, 16 with the
+    servo), then centres and releases.  The
     place state has no orientation, and the nut pitches in the grip during the carry, held
     by its handle 6 cm from the ring: on fix 21's seeds 5-9 (100 held-out placements) 11 of
     the 37 releases tilted more than 7 degrees failed, 1 of the 61 others (docs, round 15).

@@ -552,9 +552,9 @@ def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
 
 
 def test_nut_open_levels_the_nut_before_centring_and_releasing():
-    """Fix 24: Nut's ``open`` first spends up to ``level_steps`` steps a phase holding the hand,
-    grip closed, with the levelling gain as the command's fifth entry; then centres and
-    releases as before.  ``TaskEnv.step`` turns that gain into roll/pitch commands
+    """Fix 24: Nut's ``open`` first spends up to ``level_steps`` steps a phase centring the nut
+    (grip closed, height held) with the levelling gain as the command's fifth entry; then
+    centres and releases as before.  ``TaskEnv.step`` turns that gain into roll/pitch commands
     (``level_servo``) only while the grip is commanded closed, and only under OSC_POSE."""
     from catmdp.errors import ConfigurationError
     from robosuite_bridge.tasks import TASKS, TaskEnv, level_servo
@@ -568,10 +568,11 @@ def test_nut_open_levels_the_nut_before_centring_and_releasing():
     low = fv([0.008, -0.004, 0.99], [0.008, -0.004, 0.98], 0.05, 1.0, goal)
     ctx: dict = {}
     P.start(off, ctx)
-    assert P.command(OPEN, off, ctx).tolist() == [0.0, 0.0, 0.0, 1.0, 1.0]  # held, closed, levelling
-    assert np.allclose(P.command(OPEN, low, ctx), [0.0, 0.0, 0.4, 1.0, 1.0])  # back to where it began
-    P.command(0, off, ctx)  # a move between: the next levelling step holds its own point
-    assert P.command(OPEN, low, ctx).tolist() == [0.0, 0.0, 0.0, 1.0, 1.0]
+    # closed, levelling, the nut servoed over the axis as in centring, the height held
+    assert np.allclose(P.command(OPEN, off, ctx), [-0.64, 0.32, 0.0, 1.0, 1.0])
+    assert np.allclose(P.command(OPEN, low, ctx), [-0.64, 0.32, 0.8, 1.0, 1.0])  # back up to where it began
+    P.command(0, off, ctx)  # a move between: the next levelling step holds its own height
+    assert np.allclose(P.command(OPEN, low, ctx), [-0.64, 0.32, 0.0, 1.0, 1.0])
     for _ in range(P.level_steps - 3):
         assert len(P.command(OPEN, off, ctx)) == 5
     c = P.command(OPEN, off, ctx)  # the phase's levelling steps used up: centring, as before
