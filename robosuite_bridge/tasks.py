@@ -39,7 +39,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo", "level_servo"]
+           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo"]
 
 N_TASK_FEAT = 15
 OBJ = slice(3, 6)
@@ -114,15 +114,6 @@ def yaw_servo(hand_yaw, target_yaw, gain: float = 0.5) -> float:
 
 
 # ------------------------------------------------------------- phases
-def level_servo(axis, gain: float) -> tuple[float, float]:
-    """Normalized (rx, ry) rotation commands turning ``axis`` (a unit vector) upright: the
-    rotation vector axis x e_z (its length the sine of the tilt) times ``gain`` over
-    OSC_POSE's 0.5 rad per unit command, clipped to [-1, 1]."""
-    e = np.cross(np.asarray(axis, dtype=np.float64), [0.0, 0.0, 1.0])
-    r = np.clip(gain * e[:2] / 0.5, -1.0, 1.0)
-    return float(r[0]), float(r[1])
-
-
 class _Phase:
     """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
     goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon,
@@ -374,27 +365,18 @@ class PlaceDiscretizer(_Phase):
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
-        for k in ("release_at", "centre_z", "centring", "level_z", "levelling"):
+        for k in ("release_at", "centre_z", "centring"):
             ctx.pop(k, None)
 
     def command(self, a, F, ctx):
-        """Action a's command.  ``open`` (no move): first, with ``level_steps`` > 0, up to
-        that many levelling steps a phase (grip closed, xy servoed as in centring, the height
-        held where they began; a 5-D command whose last entry is ``TaskEnv.step``'s levelling
-        gain); then, with
-        ``centre_xy`` > 0, up to ``centre_steps`` centring steps a phase (grip closed); then,
-        with ``release_hold_gain`` > 0, the hand is servoed to where the current run of
-        ``open`` began.  With ``hold_open``, every action after the first release of the
-        phase keeps the gripper opening."""
+        """Action a's command.  ``open`` (no move): first, with ``centre_xy`` > 0, up to
+        ``centre_steps`` centring steps a phase (grip closed); then, with ``release_hold_gain``
+        > 0, the hand is servoed to where the current run of ``open`` began.  With
+        ``hold_open``, every action after the first release of the phase keeps the gripper
+        opening."""
         m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
-            if "release_at" not in ctx and ctx.get("levelling", 0) < self.level_steps:
-                ctx["levelling"] = ctx.get("levelling", 0) + 1
-                z0 = ctx.setdefault("level_z", F[HAND][2])
-                e = self.offset(F)[0]
-                return np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0), 1.0,
-                             self.level_gain]
             if "release_at" not in ctx and self._centring(F, ctx):
                 z0 = ctx.setdefault("centre_z", F[HAND][2])
                 e = self.offset(F)[0]
@@ -405,8 +387,8 @@ class PlaceDiscretizer(_Phase):
         elif self.hold_open and "release_at" in ctx:
             m[3] = -1.0
         else:
-            for k in ("release_at", "centre_z", "level_z"):
-                ctx.pop(k, None)
+            ctx.pop("release_at", None)
+            ctx.pop("centre_z", None)
         return m
 
     def _centring(self, F, ctx) -> bool:
@@ -472,18 +454,6 @@ class PlaceDiscretizer(_Phase):
     the handle (a centred nut moved 1 cm off the axis as the hand turned 6 degrees: round
     12).  Held alone it trained worse (round 10); held with ``centre_xy``, seeds 0-4: held-out
     91 / 100 against fix 20's 85, no seed worse (docs, fix 21)."""
-    level_steps: int = 0
-    """> 0 (with ``TaskSpec.servo_yaw``, OSC_POSE): ``open`` first, for up to this many
-    steps a phase, turns the object's axis upright by the hand's roll and pitch
-    (``level_servo``, gain ``level_gain``), grip closed, the object servoed over the goal as
-    in centring (the rotation alone moved the nut out of the release cell: evaluated on fix
-    21's seed 7, 12 / 20 held-out placements against 13 without levelling, 16 with the
-    servo), then centres and releases.  The
-    place state has no orientation, and the nut pitches in the grip during the carry, held
-    by its handle 6 cm from the ring: on fix 21's seeds 5-9 (100 held-out placements) 11 of
-    the 37 releases tilted more than 7 degrees failed, 1 of the 61 others (docs, round 15).
-    Levelling the whole carry instead (fix 23) trained worse: not kept."""
-    level_gain: float = 1.0
     random_open_xy: float | None = None
     """Exploration only: where set, the explorer's random draws (epsilon) include ``open``
     only in cells whose centre is within this xy distance of the goal (``random_actions``).
@@ -569,8 +539,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                        if spec.name == "can" else
                        PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
-                                        level_steps=6)
+                                        random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
                        if spec.name == "nut" else PlaceDiscretizer())
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
@@ -1077,20 +1046,14 @@ class TaskEnv:
         return self.inner.reset(episode_seed)
 
     def step(self, a, hold_yaw: bool = False):
-        """A 4-D command (dx, dy, dz, gripper), or 5-D with a levelling gain last; with
-        ``servo_yaw`` sent as OSC_POSE's 7-D (dx, dy, dz, rx, ry, rz, gripper), rz =
-        ``yaw_servo`` to the handle while opening, 0 with ``hold_yaw`` (the phase's
-        ``hold_yaw``: Nut's place, whose ``open`` releases); (rx, ry) = ``level_servo`` of
-        the object's axis at that gain while the grip is commanded closed, else 0."""
-        a = np.asarray(a, dtype=np.float64)
-        level = float(a[4]) if len(a) > 4 else 0.0
+        """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
+        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening,
+        0 with ``hold_yaw`` (the phase's ``hold_yaw``: Nut's place, whose ``open`` releases)."""
         if not self.spec.servo_yaw:
-            if level:
-                raise ConfigurationError(f"task {self.spec.name!r}: levelling needs OSC_POSE (servo_yaw)")
-            return self.inner.step(a[:4])
+            return self.inner.step(a)
+        a = np.asarray(a, dtype=np.float64)
         rz = yaw_servo(*self._yaws()) if a[3] < 0 and not hold_yaw else 0.0
-        rx, ry = level_servo(self._obj_axis(), level) if level > 0 and a[3] > 0 else (0.0, 0.0)
-        return self.inner.step(np.array([a[0], a[1], a[2], rx, ry, rz, a[3]]))
+        return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
 
     def _obj_axis(self) -> np.ndarray:
         """The object body's z axis in the world frame."""

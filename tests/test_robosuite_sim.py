@@ -130,8 +130,8 @@ def test_nut_goal_is_where_a_scripted_release_places_the_nut():
 def test_nut_release_hold_places_a_nut_the_gripper_alone_leaves_on_the_peg_top():
     """1.5 cm off the peg's axis (inside the place state's 2 cm centre cell), placement [7,
     2000001]: opening the gripper alone leaves the nut on the peg top; the place phase's own
-    ``open`` without centring (or levelling), which holds the hand where the release began
-    (fix 10), places it (``drop --open task``; docs/robosuite_study.md, round 12)."""
+    ``open`` without centring, which holds the hand where the release began (fix 10), places
+    it (``drop --open task``; docs/robosuite_study.md, round 12)."""
     import dataclasses
 
     from robosuite_bridge.diagnose import scripted_release
@@ -141,7 +141,7 @@ def test_nut_release_hold_places_a_nut_the_gripper_alone_leaves_on_the_peg_top()
     try:
         off = 0.015 * np.array([np.cos(2.39996), np.sin(2.39996), 0.0])
         assert not scripted_release(env, [7, 2_000_001], off)["success"]
-        hold = dataclasses.replace(phases_for("nut")[-1], centre_xy=0.0, level_steps=0)
+        hold = dataclasses.replace(phases_for("nut")[-1], centre_xy=0.0)
         assert scripted_release(env, [7, 2_000_001], off, place=hold)["success"]
     finally:
         env.close()
@@ -157,7 +157,7 @@ def test_nut_open_centring_places_a_nut_released_off_the_axis():
     from robosuite_bridge.diagnose import scripted_release
     from robosuite_bridge.tasks import TaskEnv, phases_for
 
-    place = dataclasses.replace(phases_for("nut")[-1], level_steps=0)  # fix 21's open (fix 24 levels first)
+    place = phases_for("nut")[-1]
     env = TaskEnv("nut", 0)
     try:
         off = np.array([0.015, 0.0, 0.0])

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import os
-from dataclasses import replace
 from fractions import Fraction
 
 import numpy as np
@@ -527,7 +526,7 @@ def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
 
 
 def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
-    P = replace(phases_for("nut")[2], level_steps=0)  # the levelling steps before centring: their own test
+    P = phases_for("nut")[2]
     OPEN = P.n_actions - 1
     assert P.centre_xy == 0.002 and phases_for("stack")[2].centre_xy == 0 == phases_for("can")[3].centre_xy
     goal = (0.0, 0.0, TABLE + 0.17)
@@ -551,58 +550,6 @@ def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
     assert P.command(OPEN, off, ctx)[3] == 1.0  # a new phase centres again
 
 
-def test_nut_open_levels_the_nut_before_centring_and_releasing():
-    """Fix 24: Nut's ``open`` first spends up to ``level_steps`` steps a phase centring the nut
-    (grip closed, height held) with the levelling gain as the command's fifth entry; then
-    centres and releases as before.  ``TaskEnv.step`` turns that gain into roll/pitch commands
-    (``level_servo``) only while the grip is commanded closed, and only under OSC_POSE."""
-    from catmdp.errors import ConfigurationError
-    from robosuite_bridge.tasks import TASKS, TaskEnv, level_servo
-
-    P = phases_for("nut")[2]
-    OPEN = P.n_actions - 1
-    assert P.level_steps == 6 and P.level_gain == 1.0
-    assert not any(getattr(p, "level_steps", 0) for t in ("stack", "can") for p in phases_for(t))
-    goal = (0.0, 0.0, TABLE + 0.17)
-    off = fv([0.008, -0.004, 1.0], [0.008, -0.004, 0.99], 0.05, 1.0, goal)  # 8.9 mm off the axis
-    low = fv([0.008, -0.004, 0.99], [0.008, -0.004, 0.98], 0.05, 1.0, goal)
-    ctx: dict = {}
-    P.start(off, ctx)
-    # closed, levelling, the nut servoed over the axis as in centring, the height held
-    assert np.allclose(P.command(OPEN, off, ctx), [-0.64, 0.32, 0.0, 1.0, 1.0])
-    assert np.allclose(P.command(OPEN, low, ctx), [-0.64, 0.32, 0.8, 1.0, 1.0])  # back up to where it began
-    P.command(0, off, ctx)  # a move between: the next levelling step holds its own height
-    assert np.allclose(P.command(OPEN, low, ctx), [-0.64, 0.32, 0.0, 1.0, 1.0])
-    for _ in range(P.level_steps - 3):
-        assert len(P.command(OPEN, off, ctx)) == 5
-    c = P.command(OPEN, off, ctx)  # the phase's levelling steps used up: centring, as before
-    assert np.allclose(c, [-0.64, 0.32, 0.0, 1.0]) and "release_at" not in ctx
-    P.start(off, ctx)
-    assert len(P.command(OPEN, off, ctx)) == 5  # a new phase levels again
-
-    # level_servo: a nut pitched 0.1 rad about the world x axis, axis (0, -sin, cos), is
-    # turned back by rx = -sin(0.1) / 0.5 (OSC_POSE: 0.5 rad per unit), clipped to [-1, 1]
-    axis = np.array([0.0, -np.sin(0.1), np.cos(0.1)])
-    assert level_servo(axis, 1.0) == (pytest.approx(-np.sin(0.1) / 0.5), 0.0)
-    assert level_servo(axis, 10.0)[0] == -1.0 and level_servo([0.0, 0.0, 1.0], 1.0) == (0.0, 0.0)
-
-    class Inner:
-        def step(self, a):
-            self.sent = np.asarray(a)
-
-    env = TaskEnv.__new__(TaskEnv)  # no simulator: the command path only
-    env.spec, env.inner, env._yaws, env._obj_axis = TASKS["nut"], Inner(), lambda: (0.0, 0.3), lambda: axis
-    env.step([0.0, 0.0, 0.0, 1.0, 1.0], hold_yaw=True)
-    assert env.inner.sent.tolist() == [0.0, 0.0, 0.0, pytest.approx(-np.sin(0.1) / 0.5), 0.0, 0.0, 1.0]
-    env.step([0.0, 0.0, 0.0, -1.0, 1.0], hold_yaw=True)  # the grip opening: no levelling
-    assert env.inner.sent.tolist() == [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
-    env.spec = TASKS["stack"]
-    env.step([0.1, 0.0, 0.0, 1.0, 0.0])
-    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 1.0]
-    with pytest.raises(ConfigurationError, match="stack.*OSC_POSE"):
-        env.step([0.0, 0.0, 0.0, 1.0, 1.0])
-
-
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
@@ -610,7 +557,7 @@ def test_can_bins_and_nominal_priors():
     assert raise_edges(0.08)[-2:] == (0.06, 0.08)
     can = phases_for("can")
     assert can[3].edges_xy == WIDE_XY and phases_for("stack")[2].edges_xy != WIDE_XY
-    nut_place = replace(phases_for("nut")[2], level_steps=0)  # levelling: its own test
+    nut_place = phases_for("nut")[2]
     assert nut_place.edges_xy[0] == -0.40 and nut_place.edges_xy[-1] == 0.40 and nut_place.horizon == 60 == can[3].horizon
     over = (0.0, 0.0, TABLE + 0.065)  # the nut over the goal: ``open`` releases at once (no centring)
     opened, closed = fv([0, 0, 1.0], [0, 0, 1.0], 0.08, -1.0, over), fv([0, 0, 1.0], [0, 0, 1.0], 0.05, 1.0, over)
