@@ -39,7 +39,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo"]
+           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo", "handle_turn"]
 
 N_TASK_FEAT = 15
 OBJ = slice(3, 6)
@@ -84,9 +84,18 @@ class TaskSpec:
     yaw is servoed to the handle's axis (``yaw_servo``) by the low-level command, not learned:
     with a fixed orientation a scripted grasp of the handle lifted the nut in 5 of 8
     placements (diagonal handles slip), servoed through this class in 10 of 10 (see docs)."""
+    turn_handle: float = 0.0
+    """> 0 (with ``servo_yaw``): in a phase that holds the yaw, while the grip is closed the
+    hand's yaw turns a handle pointing away from the robot (+x) sideways (``handle_turn``),
+    at most this command (x 0.5 rad) a step.  Nut: its failed releases were tilted nuts,
+    released with the handle pointing away, near the arm's full extension (docs, round 15);
+    turned at 1.0 (0.5 rad a step) the handle slipped out of the fingers, at 0.3 it did
+    not (docs, rounds 15 and 16)."""
 
     def __post_init__(self):
         Pessimism(self.eval_pessimism, self.eval_stay)  # validates both when the spec is made
+        if not 0.0 <= self.turn_handle <= 1.0:
+            raise ConfigurationError(f"turn_handle must lie in [0, 1] (a normalized command), got {self.turn_handle!r}")
 
     @property
     def pessimism(self) -> Pessimism:
@@ -97,7 +106,8 @@ class TaskSpec:
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045, eval_pessimism=0.0, frontier=False),
-    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True),
+    "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True,
+                    turn_handle=0.3),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
 }
 
@@ -111,6 +121,15 @@ def yaw_servo(hand_yaw, target_yaw, gain: float = 0.5) -> float:
     """Normalized z-rotation command turning the hand's yaw onto ``target_yaw`` modulo pi:
     the ``yaw_error`` over ``gain`` (OSC_POSE's 0.5 rad per unit command), clipped to [-1, 1]."""
     return float(np.clip(yaw_error(hand_yaw, target_yaw) / gain, -1.0, 1.0))
+
+
+def handle_turn(handle_yaw, limit: float, gain: float = 0.5) -> float:
+    """Normalized z-rotation command turning a handle whose axis (nut centre -> handle)
+    points into the +x half-plane onto the nearer of +-pi/2, clipped to [-limit, limit];
+    0 once it points sideways or back (``TaskSpec.turn_handle``)."""
+    if np.cos(handle_yaw) <= 0:
+        return 0.0
+    return float(np.clip((np.copysign(np.pi / 2, handle_yaw) - handle_yaw) / gain, -limit, limit))
 
 
 # ------------------------------------------------------------- phases
@@ -1047,12 +1066,16 @@ class TaskEnv:
 
     def step(self, a, hold_yaw: bool = False):
         """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
-        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening,
-        0 with ``hold_yaw`` (the phase's ``hold_yaw``: Nut's place, whose ``open`` releases)."""
+        (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening;
+        with ``hold_yaw`` (the phase's: Nut's place, whose ``open`` releases) 0 while opening
+        and ``handle_turn`` (``TaskSpec.turn_handle``) while the grip is closed."""
         if not self.spec.servo_yaw:
             return self.inner.step(a)
         a = np.asarray(a, dtype=np.float64)
-        rz = yaw_servo(*self._yaws()) if a[3] < 0 and not hold_yaw else 0.0
+        if not hold_yaw:
+            rz = yaw_servo(*self._yaws()) if a[3] < 0 else 0.0
+        else:
+            rz = handle_turn(self._yaws()[1], self.spec.turn_handle) if a[3] > 0 and self.spec.turn_handle > 0 else 0.0
         return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
 
     def _obj_axis(self) -> np.ndarray:

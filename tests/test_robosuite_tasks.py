@@ -432,6 +432,21 @@ def test_yaw_servo_turns_the_short_way_modulo_pi():
         "lift": (1.0, True), "stack": (0.0, False), "nut": (1.0, True), "can": (1.0, True)}
 
 
+def test_handle_turn_turns_a_handle_pointing_away_onto_the_nearer_side():
+    from catmdp.errors import ConfigurationError
+    from robosuite_bridge.tasks import TASKS, TaskSpec, handle_turn
+
+    assert handle_turn(0.3, 0.3) == 0.3 and handle_turn(-0.3, 0.3) == -0.3  # clipped, the nearer side
+    assert handle_turn(np.pi / 2 - 0.05, 0.3) == pytest.approx(0.1)  # the error over 0.5 rad
+    assert handle_turn(-np.pi / 2 + 0.05, 1.0) == pytest.approx(-0.1)
+    assert handle_turn(0.0, 1.0) == 1.0  # straight away: turned to +pi/2
+    for yaw in (np.pi / 2, 2.0, np.pi, -2.5, -np.pi / 2):  # sideways or towards the robot: no turn
+        assert handle_turn(yaw, 0.3) == 0.0
+    assert [t for t, spec in TASKS.items() if spec.turn_handle] == ["nut"] and TASKS["nut"].turn_handle == 0.3
+    with pytest.raises(ConfigurationError, match="turn_handle"):
+        TaskSpec("nut", "NutAssemblyRound", ("reach",), 0.08, turn_handle=1.5)
+
+
 def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     """Nut: while the gripper is commanded open the hand's yaw is servoed onto the handle
     (``yaw_servo`` of ``yaw_error``: the grasp), but not in the place phase, whose ``open``
@@ -452,6 +467,9 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
     env.step([0.1, 0.0, 0.0, 1.0])
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    # in place a closed grip turns a handle pointing away (+x) sideways, slowly (turn_handle)
+    env.step([0.1, 0.0, 0.0, 1.0], hold_yaw=True)
+    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, pytest.approx(0.3), 1.0]
     env._obj_axis = lambda: np.array([0.0, -np.sin(0.1), np.cos(0.1)])  # pitched 0.1 rad about x
     assert env.tilt() == pytest.approx(np.degrees(0.1))
     env.spec = TASKS["stack"]
