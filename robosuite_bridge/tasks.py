@@ -89,8 +89,8 @@ class TaskSpec:
     hand's yaw turns a handle pointing away from the robot (+x) sideways (``handle_turn``),
     at most this command (x 0.5 rad) a step.  Nut: its failed releases were tilted nuts,
     released with the handle pointing away, near the arm's full extension (docs, round 15);
-    turned at 1.0 (0.5 rad a step) the handle slipped out of the fingers, at 0.3 it did
-    not (docs, rounds 15 and 16)."""
+    turned at 1.0 (0.5 rad a step) the handle slipped out of the fingers (round 15); at 0.3
+    ten seeds placed 192 of 200 held-out nuts against fix 21's 177 (round 16, fix 25)."""
 
     def __post_init__(self):
         Pessimism(self.eval_pessimism, self.eval_stay)  # validates both when the spec is made
