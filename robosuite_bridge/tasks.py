@@ -96,6 +96,8 @@ class TaskSpec:
         Pessimism(self.eval_pessimism, self.eval_stay)  # validates both when the spec is made
         if not 0.0 <= self.turn_handle <= 1.0:
             raise ConfigurationError(f"turn_handle must lie in [0, 1] (a normalized command), got {self.turn_handle!r}")
+        if self.turn_handle > 0 and not self.servo_yaw:
+            raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
     @property
     def pessimism(self) -> Pessimism:

@@ -444,7 +444,9 @@ def test_handle_turn_turns_a_handle_pointing_away_onto_the_nearer_side():
         assert handle_turn(yaw, 0.3) == 0.0
     assert [t for t, spec in TASKS.items() if spec.turn_handle] == ["nut"] and TASKS["nut"].turn_handle == 0.3
     with pytest.raises(ConfigurationError, match="turn_handle"):
-        TaskSpec("nut", "NutAssemblyRound", ("reach",), 0.08, turn_handle=1.5)
+        TaskSpec("nut", "NutAssemblyRound", ("reach",), 0.08, servo_yaw=True, turn_handle=1.5)
+    with pytest.raises(ConfigurationError, match="'stack'.*servo_yaw"):
+        TaskSpec("stack", "Stack", ("reach",), 0.04, turn_handle=0.3)
 
 
 def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
