@@ -15,7 +15,7 @@ from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
 from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode, send_command
 
-__all__ = ["release_ends", "release_offsets", "release_table", "scripted_release", "trace_failures"]
+__all__ = ["release_ends", "release_offsets", "release_table", "scripted_grasp", "scripted_release", "trace_failures"]
 
 
 def _released(data: TaskSamples, phases):
@@ -117,22 +117,27 @@ def _servo(env, target, grip: float, steps: int, tol: float = 0.002) -> np.ndarr
     return F
 
 
-def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25,
-                     place: PlaceDiscretizer | None = None) -> dict:
-    """A scripted grasp and release, no model: the hand goes 6 cm over the grasp point, down
-    onto it, closes (8 steps), rises ``carry``, carries the grasp point to goal + ``offset``
-    (within 2 mm), then commands ``open`` for up to ``wait`` steps: the gripper alone, or
-    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10, and centring,
-    whose steps are added to ``wait``, the yaw held as in training: fix 21).  Returns
-    robosuite's success and the object - goal offset before the release (what was reached,
-    not asked)."""
+def scripted_grasp(env, placement, carry: float = 0.15) -> np.ndarray:
+    """A scripted grasp, no model: after ``env.reset(placement)`` the hand goes 6 cm over the
+    grasp point, down onto it, closes (8 steps) and rises ``carry``; returns the features."""
     env.reset(placement)
     _servo(env, lambda F: F[OBJ] + (0.0, 0.0, 0.06), -1.0, 25)
     _servo(env, lambda F: F[OBJ], -1.0, 15)
     for _ in range(8):
         env.step(np.array([0.0, 0.0, 0.0, 1.0]))
     top = env.feature_vector()[HAND] + (0.0, 0.0, carry)
-    _servo(env, lambda F: top, 1.0, 15)
+    return _servo(env, lambda F: top, 1.0, 15)
+
+
+def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25,
+                     place: PlaceDiscretizer | None = None) -> dict:
+    """A scripted grasp and release, no model: ``scripted_grasp``, then the hand carries the
+    grasp point to goal + ``offset`` (within 2 mm), then commands ``open`` for up to ``wait`` steps: the gripper alone, or
+    with ``place`` that phase's own ``open`` (Nut: its release hold, fix 10, and centring,
+    whose steps are added to ``wait``, the yaw held as in training: fix 21).  Returns
+    robosuite's success and the object - goal offset before the release (what was reached,
+    not asked)."""
+    scripted_grasp(env, placement, carry)
     F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - offset), 1.0, 40)
     at = F[OBJ] - F[GOAL]
     ctx: dict = {}

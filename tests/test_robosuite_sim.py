@@ -173,21 +173,15 @@ def test_nut_place_turns_a_handle_pointing_away_sideways_and_keeps_the_nut():
     commands (the yaw held) turn the handle off the +x half-plane onto the nearer of +-90
     degrees, a few degrees a step, and stop there; a handle pointing back is left alone; the
     nut stays in the fingers, level."""
-    from robosuite_bridge.diagnose import _servo
-    from robosuite_bridge.tasks import HAND, OBJ, TaskEnv, send_command
+    from robosuite_bridge.diagnose import scripted_grasp
+    from robosuite_bridge.tasks import TaskEnv, send_command
 
     env = TaskEnv("nut", 0)
     try:
         for j, check in ((0, lambda y: y[-1] > y[0] + 0.5 and np.all(np.diff(y) > 0) and np.all(np.diff(y) < 0.16)),
                          (4, lambda y: abs(y[-1] + np.pi / 2) < 0.03),
                          (5, lambda y: np.ptp(y) < 0.02)):
-            env.reset([7, 2_000_000 + j])
-            _servo(env, lambda F: F[OBJ] + (0.0, 0.0, 0.06), -1.0, 25)
-            _servo(env, lambda F: F[OBJ], -1.0, 15)
-            for _ in range(8):
-                env.step(np.array([0.0, 0.0, 0.0, 1.0]))
-            top = env.feature_vector()[HAND] + (0.0, 0.0, 0.15)
-            _servo(env, lambda F, top=top: top, 1.0, 15)
+            scripted_grasp(env, [7, 2_000_000 + j])
             yaws = [env._yaws()[1]]
             for _ in range(14):
                 send_command(env, np.array([0.0, 0.0, 0.0, 1.0]), True)
