@@ -164,16 +164,26 @@ class Pessimism:
     ``reward`` / sqrt(n), and ``stay`` pseudo-samples of "no effect" added to every sampled
     pair (a self-loop with reward 0, the potential-difference reward of no motion): a pair
     seen n times moves as observed with weight n / (n + stay) only, so a rare lucky
-    transition is not trusted."""
+    transition is not trusted.  ``stay_phases``: the phases (by name) that get them; None:
+    every phase."""
 
     reward: float = 0.0
     stay: int = 0
+    stay_phases: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if not (np.isfinite(self.reward) and self.reward >= 0):
             raise ConfigurationError(f"Pessimism.reward must be a finite number >= 0, got {self.reward!r}")
         if isinstance(self.stay, bool) or not isinstance(self.stay, (int, np.integer)) or self.stay < 0:
             raise ConfigurationError(f"Pessimism.stay must be an integer >= 0, got {self.stay!r}")
+        if self.stay_phases is not None and (not isinstance(self.stay_phases, tuple)
+                                             or not all(isinstance(p, str) for p in self.stay_phases)):
+            raise ConfigurationError(f"Pessimism.stay_phases must be None or a tuple of phase names, "
+                                     f"got {self.stay_phases!r}")
+
+    def stay_for(self, phase: str) -> int:
+        """The "no effect" pseudo-samples per pair of the phase named ``phase``."""
+        return self.stay if self.stay_phases is None or phase in self.stay_phases else 0
 
 
 NO_PESSIMISM = Pessimism()

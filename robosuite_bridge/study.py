@@ -335,6 +335,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
     d = TASKS[task]
     parts = ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
         ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
+        (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"
@@ -517,6 +518,8 @@ def main(argv=None) -> int:
                     help="override the tasks' evaluation pessimism c (TaskSpec.eval_pessimism; ablations)")
     ap.add_argument("--stay", type=int, default=None,
                     help="override the evaluation models' 'no effect' pseudo-samples per pair (TaskSpec.eval_stay)")
+    ap.add_argument("--stay-phases", default=None, metavar="P,Q",
+                    help="override the phases that get them (TaskSpec.eval_stay_phases; 'all': every phase)")
     ap.add_argument("--frontier", choices=("on", "off"), default=None,
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
     ap.add_argument("--heldout", type=int, default=0, metavar="N",
@@ -541,8 +544,12 @@ def main(argv=None) -> int:
             raise ConfigurationError(f"unknown task {t!r} (one of {sorted(TASKS)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    stay_phases = None if a.stay_phases is None else \
+        (None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p))
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
+    if a.stay_phases is not None:
+        over["eval_stay_phases"] = stay_phases
     specs = {t: replace(TASKS[t], **over) for t in tasks}
     if not a.heldout and (a.upto is not None or a.placements is not None):
         raise ConfigurationError("--upto and --placements choose the models and placements of --heldout N; "

@@ -73,6 +73,8 @@ class TaskSpec:
     eval_stay: int = 0
     """The evaluation models' "no effect" pseudo-samples per pair (``samples.Pessimism.stay``).
     0 for every task: 3 did not help on the held-out placements (docs, round 6)."""
+    eval_stay_phases: tuple[str, ...] | None = None
+    """The phases that get ``eval_stay`` (``Pessimism.stay_phases``); None: every phase."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -93,7 +95,11 @@ class TaskSpec:
     ten seeds placed 192 of 200 held-out nuts against fix 21's 177 (round 16, fix 25)."""
 
     def __post_init__(self):
-        Pessimism(self.eval_pessimism, self.eval_stay)  # validates both when the spec is made
+        Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases)  # validates them when the spec is made
+        unknown = sorted(set(self.eval_stay_phases or ()) - set(self.phases))
+        if unknown:
+            raise ConfigurationError(f"task {self.name!r}: eval_stay_phases {unknown} are not among its phases "
+                                     f"{list(self.phases)}")
         if not 0.0 <= self.turn_handle <= 1.0:
             raise ConfigurationError(f"turn_handle must lie in [0, 1] (a normalized command), got {self.turn_handle!r}")
         if self.turn_handle > 0 and not self.servo_yaw:
@@ -101,8 +107,8 @@ class TaskSpec:
 
     @property
     def pessimism(self) -> Pessimism:
-        """The evaluation models' lower bounds (``eval_pessimism``, ``eval_stay``)."""
-        return Pessimism(self.eval_pessimism, self.eval_stay)
+        """The evaluation models' lower bounds (``eval_pessimism``, ``eval_stay``, ``eval_stay_phases``)."""
+        return Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases)
 
 
 TASKS = {
@@ -644,7 +650,8 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
-                    exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward, stay=pessimism.stay)
+                    exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward,
+                    stay=pessimism.stay_for(ph.name))
 
 
 def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import os
+from dataclasses import replace
 from fractions import Fraction
 
 import numpy as np
@@ -219,6 +220,26 @@ def test_stay_pseudo_samples_shrink_each_pair_towards_no_effect(seed, k, c):
     num = M.T_num_csr
     for i, (cell, _) in enumerate(e.pairs):
         assert Fraction(int(num[i, cell]), int(M.T_den[i])) == Fraction(int(base.counts[i, cell]) + k, int(e.n[i]) + k)
+
+
+def test_stay_phases_give_the_pseudo_samples_to_the_named_phases_only(stack_data):
+    """Pessimism(0, 3, ("place",)): place's estimate is Pessimism(0, 3)'s, reach's and lift's the plain ones."""
+    phases = phases_for("stack")
+    plain = build_task_models(stack_data, phases)
+    every = build_task_models(stack_data, phases, pessimism=Pessimism(0.0, 3))
+    place = build_task_models(stack_data, phases, pessimism=Pessimism(0.0, 3, ("place",)))
+    place.check()
+    for ph, p, a, e in zip(phases, place.ests, plain.ests, every.ests):
+        want = e if ph.name == "place" else a
+        assert (p.counts != want.counts).nnz == 0 and (p.counts != (e if ph.name != "place" else a).counts).nnz > 0
+        np.testing.assert_array_equal(p.R_float, want.R_float)
+
+
+def test_stay_phases_must_name_the_tasks_phases():
+    with pytest.raises(ValueError, match="'stack'.*'transport'"):
+        replace(TASKS["stack"], eval_stay=3, eval_stay_phases=("transport",))
+    with pytest.raises(ValueError, match="stay_phases"):
+        Pessimism(0.0, 3, "place")
 
 
 def test_pessimism_rejects_bad_bounds():
@@ -898,3 +919,14 @@ def test_the_bridge_raises_only_typed_errors_that_name_the_bad_value():
                        (lambda: build_task_models(TaskSamples.empty(), phases_for("stack"), {1: ("mix", None)}), "'mix'")):
         with pytest.raises(ConfigurationError, match=match):
             bad()
+
+
+def test_heldout_names_say_which_phases_got_the_pseudo_samples():
+    from robosuite_bridge.study import heldout_name
+
+    nut = TASKS["nut"]
+    assert heldout_name("nut", nut) == "heldout.csv"
+    assert heldout_name("nut", replace(nut, eval_stay=3)) == "heldout_stay3.csv"
+    assert heldout_name("nut", replace(nut, eval_stay=3, eval_stay_phases=("place",))) == "heldout_stay3_stayplace.csv"
+    assert heldout_name("nut", replace(nut, eval_stay=3, eval_stay_phases=("lift", "place"))) == \
+        "heldout_stay3_staylift-place.csv"
