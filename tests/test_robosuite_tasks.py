@@ -866,8 +866,17 @@ def test_study_cli_overrides_the_tasks_pessimism_and_frontier(tmp_path, monkeypa
     study.main(["--tasks", "stack,nut", "--methods", "compositional", "--out", str(tmp_path),
                 "--pessimism", "0.5", "--frontier", "on", "--stay", "2"])
     assert [(t, s.eval_pessimism, s.frontier, s.pessimism) for t, s in got] == [
-        ("stack", 0.5, True, Pessimism(0.5, 2)), ("nut", 0.5, True, Pessimism(0.5, 2))]
+        ("stack", 0.5, True, Pessimism(0.5, 2)), ("nut", 0.5, True, Pessimism(0.5, 2, ("place",)))]
     got.clear()
+    study.main(["--tasks", "stack,nut", "--methods", "compositional", "--out", str(tmp_path),
+                "--stay-phases", "all"])  # every phase gets each task's own count
+    assert [(t, s.pessimism.stay_phases, s.eval_stay) for t, s in got] == [("stack", None, 0), ("nut", None, 3)]
+    got.clear()
+    study.main(["--tasks", "nut", "--methods", "compositional", "--out", str(tmp_path), "--stay-phases", "lift,place"])
+    assert got[0][1].eval_stay_phases == ("lift", "place")
+    got.clear()
+    with pytest.raises(ValueError, match="'stack'.*'transport'"):
+        study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path), "--stay-phases", "transport"])
     study.main(["--tasks", "stack", "--methods", "compositional", "--out", str(tmp_path)])
     assert got == [("stack", study.TASKS["stack"])]
     with pytest.raises(ValueError, match="stay"):  # before anything runs
@@ -924,9 +933,11 @@ def test_the_bridge_raises_only_typed_errors_that_name_the_bad_value():
 def test_heldout_names_say_which_phases_got_the_pseudo_samples():
     from robosuite_bridge.study import heldout_name
 
-    nut = TASKS["nut"]
-    assert heldout_name("nut", nut) == "heldout.csv"
-    assert heldout_name("nut", replace(nut, eval_stay=3)) == "heldout_stay3.csv"
-    assert heldout_name("nut", replace(nut, eval_stay=3, eval_stay_phases=("place",))) == "heldout_stay3_stayplace.csv"
-    assert heldout_name("nut", replace(nut, eval_stay=3, eval_stay_phases=("lift", "place"))) == \
-        "heldout_stay3_staylift-place.csv"
+    stack, nut = TASKS["stack"], TASKS["nut"]  # Stack: no pseudo-samples; Nut: 3, on place only
+    assert heldout_name("stack", stack) == "heldout.csv" and heldout_name("nut", nut) == "heldout.csv"
+    assert heldout_name("stack", replace(stack, eval_stay=3)) == "heldout_stay3.csv"
+    assert heldout_name("stack", replace(stack, eval_stay=3, eval_stay_phases=("place",))) == \
+        "heldout_stay3_stayplace.csv"
+    assert heldout_name("nut", replace(nut, eval_stay_phases=None)) == "heldout_stayall.csv"
+    assert heldout_name("nut", replace(nut, eval_stay_phases=("lift", "place"))) == "heldout_staylift-place.csv"
+    assert nut.pessimism.stay_for("place") == 3 and nut.pessimism.stay_for("lift") == 0
