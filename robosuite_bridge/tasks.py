@@ -72,10 +72,11 @@ class TaskSpec:
     0.70 -> 0.70, 0.40 -> 0.65, 0.10 -> 0.75.  Stack: 0 (see ``frontier``)."""
     eval_stay: int = 0
     """The evaluation models' "no effect" pseudo-samples per pair (``samples.Pessimism.stay``).
-    Nut 3 (its place phase only), the others 0: on every phase 3 did not help on the
-    held-out placements (docs, round 6); on Nut's place only it removed the rare-pair value
-    traps next to the release (two of fix 25's 60 checkpoint models), ten seeds placing
-    384 of 400 held-out nuts (final and 28,800-step models) against fix 25's 380 (round 17)."""
+    Nut and Can 3 (their place phase only), the others 0: on every phase 3 did not help on
+    the held-out placements (docs, round 6); on Nut's place only it removed the rare-pair
+    value traps next to the release (two of fix 25's 60 checkpoint models), ten seeds placing
+    384 of 400 held-out nuts (final and 28,800-step models) against fix 25's 380; on Can's
+    place only five seeds' final models placed 96 of 100 held-out cans against 84 (round 17)."""
     eval_stay_phases: tuple[str, ...] | None = None
     """The phases that get ``eval_stay`` (``Pessimism.stay_phases``); None: every phase."""
     frontier: bool = True
@@ -119,7 +120,8 @@ TASKS = {
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045, eval_pessimism=0.0, frontier=False),
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True,
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
-    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20),
+    "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
+                    eval_stay=3, eval_stay_phases=("place",)),
 }
 
 
