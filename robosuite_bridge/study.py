@@ -544,12 +544,10 @@ def main(argv=None) -> int:
             raise ConfigurationError(f"unknown task {t!r} (one of {sorted(TASKS)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    stay_phases = None if a.stay_phases is None else \
-        (None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p))
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
-    if a.stay_phases is not None:
-        over["eval_stay_phases"] = stay_phases
+    if a.stay_phases is not None:  # "all": None, every phase
+        over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}
     if not a.heldout and (a.upto is not None or a.placements is not None):
         raise ConfigurationError("--upto and --placements choose the models and placements of --heldout N; "

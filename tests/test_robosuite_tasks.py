@@ -230,8 +230,8 @@ def test_stay_phases_give_the_pseudo_samples_to_the_named_phases_only(stack_data
     place = build_task_models(stack_data, phases, pessimism=Pessimism(0.0, 3, ("place",)))
     place.check()
     for ph, p, a, e in zip(phases, place.ests, plain.ests, every.ests):
-        want = e if ph.name == "place" else a
-        assert (p.counts != want.counts).nnz == 0 and (p.counts != (e if ph.name != "place" else a).counts).nnz > 0
+        want, other = (e, a) if ph.name == "place" else (a, e)
+        assert (p.counts != want.counts).nnz == 0 and (p.counts != other.counts).nnz > 0
         np.testing.assert_array_equal(p.R_float, want.R_float)
 
 
