@@ -17,8 +17,11 @@
     # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
     # last checkpoint unless --no-report), for runs made with --no-report
     python benchmarks/robosuite_diagnose.py theorem3 --out DIR --task nut --seeds 5
+    # the lift phases' starts (hand xy speed, height over the grasp point) against losing the
+    # object early (the lift's abort within --early steps)
+    python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 --dz=0,0.005
 
-``release`` and ``theorem3`` read samples only (no simulator); ``trace`` and ``drop`` run
+``release``, ``theorem3`` and ``lift`` read samples only (no simulator); ``trace`` and ``drop`` run
 robosuite.
 """
 
@@ -34,6 +37,8 @@ import numpy as np  # noqa: E402
 
 from catmdp.errors import run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
+    lift_starts,
+    lift_table,
     release_ends,
     release_offsets,
     release_table,
@@ -46,7 +51,7 @@ from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace", "drop", "theorem3"))
+    ap.add_argument("what", choices=("release", "trace", "drop", "theorem3", "lift"))
     ap.add_argument("--out", help="release, trace, theorem3: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3: seeds seed0 .. seed0 + seeds - 1")
@@ -62,7 +67,11 @@ def main(argv=None) -> int:
     ap.add_argument("--radii", default=None, metavar="R1,R2,...",
                     help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05); "
                          "drop: the release's distances from the goal axis (default 0)")
-    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0)")
+    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0); "
+                    "lift: interior edges of the hand's height over the grasp point at the lift's start")
+    ap.add_argument("--speeds", default="0.03,0.06", metavar="V1,V2,...",
+                    help="lift: interior edges of the hand's xy speed (m/s) at the lift's start")
+    ap.add_argument("--early", type=int, default=6, help="lift: a lift that lost the object within this many steps")
     ap.add_argument("--open", choices=("gripper", "task"), default="gripper",
                     help="drop: release by opening the gripper alone, or by the task's place phase's own open "
                          "(Nut: its release hold and centring)")
@@ -106,6 +115,16 @@ def main(argv=None) -> int:
             print(f"{int(bad.sum())} failed episodes released within {a.ends:g} of the axis, by their final dz:")
             for lo, hi, k in zip(edges[:-1], edges[1:], n):
                 print(f"  dz [{lo:g}, {hi:g}): {k}")
+        return 0
+    if a.what == "lift":
+        parts = [lift_starts(samples(s), phases, a.early) for s in range(a.seed0, a.seed0 + a.seeds)]
+        starts = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        print(f"{a.task}: {len(starts['lost'])} lift phases, {int(starts['lost'].sum())} lost the object "
+              f"within {a.early} steps")
+        for r in lift_table(starts, tuple(float(x) for x in a.speeds.split(",")),
+                            tuple(float(x) for x in a.dz.split(","))):
+            print(f"  xy speed [{r['speed_lo']:g}, {r['speed_hi']:g}) dz [{r['dz_lo']:g}, {r['dz_hi']:g}): "
+                  f"n={r['n']:4d} lost {r['lost']:.3f}")
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):

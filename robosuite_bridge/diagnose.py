@@ -10,12 +10,22 @@ import numpy as np
 
 from catmdp.errors import ConfigurationError
 
-from .discretize import CMD, HAND, W
+from .discretize import CMD, HAND, W, hand_speed
 from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser
-from .tasks import GOAL, OBJ, PlaceDiscretizer, TaskSamples, phase_estimate, run_task_episode, send_command
+from .tasks import (
+    GOAL,
+    OBJ,
+    LiftPhase,
+    PlaceDiscretizer,
+    TaskSamples,
+    phase_estimate,
+    run_task_episode,
+    send_command,
+)
 
-__all__ = ["release_ends", "release_offsets", "release_table", "scripted_grasp", "scripted_release", "trace_failures"]
+__all__ = ["lift_starts", "lift_table", "release_ends", "release_offsets", "release_table", "scripted_grasp",
+           "scripted_release", "trace_failures"]
 
 
 def _released(data: TaskSamples, phases):
@@ -59,6 +69,32 @@ def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015,
     won = np.bincount(key, weights=np.asarray(success, float), minlength=len(n))
     return [{"r_lo": radii[k // nz], "r_hi": radii[k // nz + 1], "dz_lo": dz[k % nz], "dz_hi": dz[k % nz + 1],
              "n": int(n[k]), "success": won[k] / n[k]} for k in np.flatnonzero(n)]
+
+
+def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
+    """Per episode that entered the lift phase: the hand's xy speed and its height over the
+    grasp point (z_r - z_o) at the phase's first step, and whether the phase ended by losing
+    the object (``LiftPhase.lost`` after its last step) within its first ``early`` steps."""
+    k = next((i for i, p in enumerate(phases) if isinstance(p, LiftPhase)), None)
+    if k is None:
+        raise ConfigurationError(f"lift starts need a lift phase, not {[p.name for p in phases]}")
+    idx = np.flatnonzero(data.phase == k)
+    eps, first, n = np.unique(data.episode[idx], return_index=True, return_counts=True)
+    start, end = idx[first], idx[first + n - 1]
+    return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dz": data.F[start, 2] - data.F[start, 5],
+            "lost": phases[k].lost(data.F2[end]) & (n <= early)}
+
+
+def lift_table(starts: dict, speeds=(0.03, 0.06), dz=(0.0, 0.005)) -> list[dict]:
+    """``lift_starts`` binned by xy speed and dz (interior edges; bins [lo, hi)): the count
+    and the fraction lost early, non-empty bins only."""
+    se, de = (-np.inf, *speeds, np.inf), (-np.inf, *dz, np.inf)
+    key = (np.digitize(starts["speed"], speeds)) * (len(dz) + 1) + np.digitize(starts["dz"], dz)
+    n = np.bincount(key, minlength=(len(speeds) + 1) * (len(dz) + 1))
+    lost = np.bincount(key, weights=starts["lost"].astype(float), minlength=len(n))
+    return [{"speed_lo": se[b // (len(dz) + 1)], "speed_hi": se[b // (len(dz) + 1) + 1],
+             "dz_lo": de[b % (len(dz) + 1)], "dz_hi": de[b % (len(dz) + 1) + 1], "n": int(n[b]), "lost": lost[b] / n[b]}
+            for b in np.flatnonzero(n)]
 
 
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,

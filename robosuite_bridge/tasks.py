@@ -254,8 +254,13 @@ class LiftPhase(_Phase):
     def terminal_cells(self):
         return self.d.success_cells()
 
+    def lost(self, F) -> np.ndarray:
+        """Per feature row: the hand more than ``xy_abort`` from the object in xy (the abort)."""
+        F = np.atleast_2d(F)
+        return np.linalg.norm(F[:, 0:2] - F[:, 3:5], axis=1) > self.xy_abort
+
     def abort(self, F, ctx):
-        return bool(np.linalg.norm(np.asarray(F)[0:2] - np.asarray(F)[3:5]) > self.xy_abort)
+        return bool(self.lost(F)[0])
 
 
 def _moves(mags, gripper):

@@ -775,6 +775,35 @@ def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
     assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
 
 
+def test_lift_starts_count_the_lifts_that_lose_the_object_early():
+    from robosuite_bridge.diagnose import lift_starts, lift_table
+
+    phases = phases_for("can")
+    o = np.array([0.0, 0.0, TABLE + 0.06])
+
+    def row(ep, ph, hand_off, vxy=(0.0, 0.0), lost=False):
+        F = fv(o + hand_off, o)
+        F[9:11] = vxy
+        F2 = fv(o + (0.04, 0, 0) if lost else o, o)  # after the step: 4 cm off in x (the abort) or on the object
+        return ep, ph, F, F2
+
+    rows = [row(0, 0, (0.05, 0, 0.03)), row(0, 1, (0, 0, 0.008), (0.08, 0.0)), row(0, 1, (0, 0, 0.008), lost=True),
+            row(1, 1, (0, 0, 0.002), (0.01, 0.0)), row(1, 1, (0, 0, 0.0)), row(1, 2, (0, 0, 0.1)),
+            *[row(2, 1, (0, 0, -0.002), (0.0, 0.05), lost=k == 6) for k in range(7)],  # lost at its 7th step: late
+            row(3, 0, (0.05, 0, 0.03))]  # never lifts
+    d = TaskSamples(np.array([r[2] for r in rows]), np.array([r[3] for r in rows]), np.array([r[1] for r in rows], np.int8),
+                    np.zeros(len(rows), np.int16), np.zeros(len(rows), bool), np.array([r[0] for r in rows], np.int64))
+    st = lift_starts(d, phases, early=6)
+    assert np.allclose(st["speed"], [0.08, 0.01, 0.05]) and np.allclose(st["dz"], [0.008, 0.002, -0.002])
+    assert st["lost"].tolist() == [True, False, False]
+    assert lift_starts(d, phases, early=7)["lost"].tolist() == [True, False, True]
+    table = lift_table(st, speeds=(0.03, 0.06), dz=(0.0, 0.005))
+    assert [(t["speed_lo"], t["dz_lo"], t["n"], t["lost"]) for t in table] == [
+        (-np.inf, 0.0, 1, 0.0), (0.03, -np.inf, 1, 0.0), (0.06, 0.005, 1, 1.0)]
+    with pytest.raises(ValueError, match="lift phase"):
+        lift_starts(d, phases[:1])
+
+
 def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path):
     from robosuite_bridge import study
     from robosuite_bridge.diagnose import trace_failures
@@ -849,6 +878,13 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     assert [line for line in out.splitlines() if line.startswith("stack seed")] == [
         f"stack seed {s}: forward-moving: True" for s in (0, 1)]
     assert out.count("Theorem 3 report") == 2 and "stitched" in out
+    from robosuite_bridge.diagnose import lift_starts
+    lifts = [lift_starts(TaskSamples.load(r / "samples.npz"), phases_for("stack")) for r in runs]
+    assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--dz=0,0.005"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == (f"stack: {sum(len(x['lost']) for x in lifts)} lift phases, "
+                      f"{sum(int(x['lost'].sum()) for x in lifts)} lost the object within 6 steps")
+    assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == sum(len(x["lost"]) for x in lifts) > 0
     with pytest.raises(SystemExit):
         main(["theorem3", "--task", "stack"])  # no --out
     assert "theorem3 needs --out" in capsys.readouterr().err
