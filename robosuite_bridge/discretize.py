@@ -258,11 +258,6 @@ class LiftDiscretizer:
     the hand arrives from reach at up to 0.2 m/s, runs on ~5 mm past the hold in the first
     two lift steps, and the lift phases starting above 0.06 m/s lost the can in their first
     six steps 3-12x as often as those below 0.03 (docs/robosuite_study.md, round 18)."""
-    settle_speed: float = 0.0
-    """> 0: a ``close`` is sent as ``open`` while the hand's xy speed is at or above this
-    (m/s), so the fingers close only on a settled hand (the z move is kept).  Can: in its
-    first six steps a lift lost the can 6.7% of the time from starts above 0.06 m/s with the
-    hand 5-10 mm above the grasp point, ~1% from starts below 0.03 (docs, round 18)."""
     xy_speed_edges: tuple[float, ...] = ()
     """Optional last axis: the hand's xy speed (m/s) bins.  Can: a hand that arrives from
     reach still moving closes its fingers off the can (lift phases of round 6's 5 runs
@@ -300,8 +295,6 @@ class LiftDiscretizer:
         """The robosuite action: z move and gripper of action a; x, y held (see
         ``xy_hold_gain``; needs the current features F and the hold point)."""
         z, g = self._split(int(a))
-        if g > 0 and self.settle_speed > 0 and F is not None and hand_speed(F, 2, "settle_speed")[0] >= self.settle_speed:
-            g = -1.0
         cmd = np.array([0.0, 0.0, z, g])
         if self.xy_hold_gain > 0 and F is not None and hold_xy is not None:
             err = np.asarray(hold_xy, dtype=np.float64)[:2] - np.asarray(F, dtype=np.float64)[:2]

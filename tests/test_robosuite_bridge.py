@@ -419,20 +419,6 @@ def test_lift_xy_damping_brakes_the_hand():
         Ld.command(1, F[:9], hold_xy=CUBE[:2])  # no velocity columns
 
 
-def test_lift_settle_speed_holds_the_fingers_open_on_a_moving_hand():
-    Ls = LiftDiscretizer(settle_speed=0.06)
-    close_up = next(a for a in range(Ls.n_actions) if Ls.action_name(a) == "up1/close")
-    fast = fv(CUBE, CUBE, vel=(0.05, 0.04, -0.3))  # xy speed 0.064
-    slow = fv(CUBE, CUBE, vel=(0.05, 0.0, -0.3))
-    assert Ls.command(close_up, fast)[2:].tolist() == [1.0, -1.0]  # z move kept, fingers held open
-    assert Ls.command(close_up, slow)[2:].tolist() == [1.0, 1.0]
-    assert L.command(close_up, fast)[3] == 1.0  # default 0: every close closes
-    opening = next(a for a in range(Ls.n_actions) if Ls.action_name(a) == "up1/open")
-    assert Ls.command(opening, fast)[3] == -1.0
-    with pytest.raises(ValueError, match="settle_speed"):
-        Ls.command(close_up, fast[:9])
-
-
 def test_config_compatibility_with_older_meta():
     from robosuite_bridge.loop import _compatible
 
