@@ -46,19 +46,13 @@ W, CMD, TABLE = 6, 7, 8
 VEL = slice(9, 12)
 
 
-def hand_velocity(F, option: str) -> np.ndarray:
-    """The hand-velocity columns (n, 3) of the feature rows; a feature vector without them
-    is a clear error naming ``option``."""
-    F = np.atleast_2d(np.asarray(F, dtype=np.float64))
-    if F.shape[1] < VEL.stop:
-        raise ConfigurationError(f"{option} needs feature vectors with hand velocity ({VEL.stop} columns)")
-    return F[:, VEL]
-
-
 def hand_speed(F, dims: int, option: str) -> np.ndarray:
     """||v|| of the first ``dims`` hand-velocity columns (3: speed, 2: xy speed) of each
-    feature row (``hand_velocity``)."""
-    return np.linalg.norm(hand_velocity(F, option)[:, :dims], axis=1)
+    feature row; a feature vector without them is a clear error naming ``option``."""
+    F = np.atleast_2d(F)
+    if F.shape[1] < VEL.stop:
+        raise ConfigurationError(f"{option} needs feature vectors with hand velocity ({VEL.stop} columns)")
+    return np.linalg.norm(F[:, VEL][:, :dims], axis=1)
 
 
 @dataclass(frozen=True)
@@ -252,12 +246,6 @@ class LiftDiscretizer:
     step, and the hand was measured to drift up to 3.2 cm in 15 lift steps); > 0: x, y
     servo to the hand position at the start of the lift phase, command =
     clip(gain * (xy_hold - xy) / 0.05, -1, 1) (drift measured <= 3 mm with gain 2)."""
-    xy_damping: float = 0.0
-    """> 0 (with the hold): the servo also brakes the hand's xy velocity v, command -=
-    damping * v / 0.2 (0.2 m/s per unit command, ``ReachDiscretizer.nominal_speed``).  Can:
-    the hand arrives from reach at up to 0.2 m/s, runs on ~5 mm past the hold in the first
-    two lift steps, and the lift phases starting above 0.06 m/s lost the can in their first
-    six steps 3-12x as often as those below 0.03 (docs/robosuite_study.md, round 18)."""
     xy_speed_edges: tuple[float, ...] = ()
     """Optional last axis: the hand's xy speed (m/s) bins.  Can: a hand that arrives from
     reach still moving closes its fingers off the can (lift phases of round 6's 5 runs
@@ -298,10 +286,7 @@ class LiftDiscretizer:
         cmd = np.array([0.0, 0.0, z, g])
         if self.xy_hold_gain > 0 and F is not None and hold_xy is not None:
             err = np.asarray(hold_xy, dtype=np.float64)[:2] - np.asarray(F, dtype=np.float64)[:2]
-            u = self.xy_hold_gain * err / 0.05
-            if self.xy_damping > 0:
-                u = u - self.xy_damping * hand_velocity(F, "xy_damping")[0, :2] / 0.2
-            cmd[:2] = np.clip(u, -1.0, 1.0)
+            cmd[:2] = np.clip(self.xy_hold_gain * err / 0.05, -1.0, 1.0)
         return cmd
 
     def features(self, F) -> np.ndarray:

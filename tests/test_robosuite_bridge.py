@@ -408,17 +408,6 @@ def test_lift_xy_hold_servo():
     assert Lh.command(1)[:2].tolist() == [0.0, 0.0]
 
 
-def test_lift_xy_damping_brakes_the_hand():
-    F = fv(CUBE + [0.01, 0.0, 0], CUBE, vel=(0.1, -0.3, 0.0))
-    Ld = LiftDiscretizer(xy_damping=1.0)
-    c = Ld.command(1, F, hold_xy=CUBE[:2])
-    assert c[0] == pytest.approx(-0.4 - 0.5) and c[1] == pytest.approx(1.0)  # -0.1/0.2, then +0.3/0.2 clipped
-    assert L.command(1, F, hold_xy=CUBE[:2])[0] == pytest.approx(-0.4)  # default 0: no braking
-    assert LiftDiscretizer(xy_damping=1.0, xy_hold_gain=0.0).command(1, F, hold_xy=CUBE[:2])[:2].tolist() == [0, 0]
-    with pytest.raises(ValueError, match="xy_damping"):
-        Ld.command(1, F[:9], hold_xy=CUBE[:2])  # no velocity columns
-
-
 def test_config_compatibility_with_older_meta():
     from robosuite_bridge.loop import _compatible
 
