@@ -19,7 +19,7 @@
     python benchmarks/robosuite_diagnose.py theorem3 --out DIR --task nut --seeds 5
     # the lift phases' starts (hand xy speed, height over the grasp point) against losing the
     # object early (the lift's abort within --early steps)
-    python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 --dz=0,0.005
+    python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 [--rows speed=0.03,0.06] [--cols dz=0,0.005]
 
 ``release``, ``theorem3`` and ``lift`` read samples only (no simulator); ``trace`` and ``drop`` run
 robosuite.
@@ -67,10 +67,11 @@ def main(argv=None) -> int:
     ap.add_argument("--radii", default=None, metavar="R1,R2,...",
                     help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05); "
                          "drop: the release's distances from the goal axis (default 0)")
-    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0); "
-                    "lift: interior edges of the hand's height over the grasp point at the lift's start")
-    ap.add_argument("--speeds", default="0.03,0.06", metavar="V1,V2,...",
-                    help="lift: interior edges of the hand's xy speed (m/s) at the lift's start")
+    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0)")
+    ap.add_argument("--rows", default="speed=0.03,0.06", metavar="Q=E1,E2,...",
+                    help="lift: the table's rows, a quantity at the lift's start (speed: the hand's xy speed, m/s; "
+                         "dx, dy, dz: the hand's offset to the grasp point, m) and its interior bin edges")
+    ap.add_argument("--cols", default="dz=0,0.005", metavar="Q=E1,E2,...", help="lift: the table's columns, as --rows")
     ap.add_argument("--early", type=int, default=6, help="lift: a lift that lost the object within this many steps")
     ap.add_argument("--open", choices=("gripper", "task"), default="gripper",
                     help="drop: release by opening the gripper alone, or by the task's place phase's own open "
@@ -121,10 +122,9 @@ def main(argv=None) -> int:
         starts = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         print(f"{a.task}: {len(starts['lost'])} lift phases, {int(starts['lost'].sum())} lost the object "
               f"within {a.early} steps")
-        for r in lift_table(starts, tuple(float(x) for x in a.speeds.split(",")),
-                            tuple(float(x) for x in a.dz.split(","))):
-            print(f"  xy speed [{r['speed_lo']:g}, {r['speed_hi']:g}) dz [{r['dz_lo']:g}, {r['dz_hi']:g}): "
-                  f"n={r['n']:4d} lost {r['lost']:.3f}")
+        bins = [(q, tuple(float(x) for x in e.split(",") if x)) for q, _, e in (b.partition("=") for b in (a.rows, a.cols))]
+        for r in lift_table(starts, *bins):
+            print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} lost {r['lost']:.3f}")
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):

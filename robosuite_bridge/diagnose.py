@@ -72,28 +72,34 @@ def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015,
 
 
 def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
-    """Per episode that entered the lift phase: the hand's xy speed and its height over the
-    grasp point (z_r - z_o) at the phase's first step, and whether the phase ended by losing
-    the object (``LiftPhase.lost`` after its last step) within its first ``early`` steps."""
+    """Per episode that entered the lift phase, at the phase's first step: the hand's xy
+    ``speed`` and its offset to the grasp point (``dx``, ``dy``, ``dz``); and whether the
+    phase ended by losing the object (``LiftPhase.lost`` after its last step) within its
+    first ``early`` steps (``lost``)."""
     k = next((i for i, p in enumerate(phases) if isinstance(p, LiftPhase)), None)
     if k is None:
         raise ConfigurationError(f"lift starts need a lift phase, not {[p.name for p in phases]}")
     idx = np.flatnonzero(data.phase == k)
     eps, first, n = np.unique(data.episode[idx], return_index=True, return_counts=True)
     start, end = idx[first], idx[first + n - 1]
-    return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dz": data.F[start, 2] - data.F[start, 5],
+    off = data.F[start][:, HAND] - data.F[start][:, OBJ]
+    return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dx": off[:, 0], "dy": off[:, 1], "dz": off[:, 2],
             "lost": phases[k].lost(data.F2[end]) & (n <= early)}
 
 
-def lift_table(starts: dict, speeds=(0.03, 0.06), dz=(0.0, 0.005)) -> list[dict]:
-    """``lift_starts`` binned by xy speed and dz (interior edges; bins [lo, hi)): the count
-    and the fraction lost early, non-empty bins only."""
-    se, de = (-np.inf, *speeds, np.inf), (-np.inf, *dz, np.inf)
-    key = (np.digitize(starts["speed"], speeds)) * (len(dz) + 1) + np.digitize(starts["dz"], dz)
-    n = np.bincount(key, minlength=(len(speeds) + 1) * (len(dz) + 1))
+def lift_table(starts: dict, rows=("speed", (0.03, 0.06)), cols=("dz", (0.0, 0.005))) -> list[dict]:
+    """``lift_starts`` binned by two of its quantities, ``(name, interior edges)`` each (bins
+    [lo, hi)): the count and the fraction lost early, non-empty bins only."""
+    (rn, re), (cn, ce) = rows, cols
+    for name in (rn, cn):
+        if name not in starts or name == "lost":
+            raise ConfigurationError(f"lift starts are binned by {sorted(set(starts) - {'lost'})}, not {name!r}")
+    rb, cb = (-np.inf, *re, np.inf), (-np.inf, *ce, np.inf)
+    nc = len(ce) + 1
+    key = np.digitize(starts[rn], re) * nc + np.digitize(starts[cn], ce)
+    n = np.bincount(key, minlength=(len(re) + 1) * nc)
     lost = np.bincount(key, weights=starts["lost"].astype(float), minlength=len(n))
-    return [{"speed_lo": se[b // (len(dz) + 1)], "speed_hi": se[b // (len(dz) + 1) + 1],
-             "dz_lo": de[b % (len(dz) + 1)], "dz_hi": de[b % (len(dz) + 1) + 1], "n": int(n[b]), "lost": lost[b] / n[b]}
+    return [{rn: (rb[b // nc], rb[b // nc + 1]), cn: (cb[b % nc], cb[b % nc + 1]), "n": int(n[b]), "lost": lost[b] / n[b]}
             for b in np.flatnonzero(n)]
 
 

@@ -248,8 +248,9 @@ class LiftDiscretizer:
     clip(gain * (xy_hold - xy) / 0.05, -1, 1) (drift measured <= 3 mm with gain 2)."""
     hold_on_object: bool = False
     """The xy hold's point: the object's xy at the lift's start (the fingers centred on it)
-    instead of the hand's.  Can: lifts that started with the hand behind the can's centre
-    in x lost it early 3-4% of the time, ahead of it ~1% (docs/robosuite_study.md, round 18)."""
+    instead of the hand's.  Can: of fix 27's training lifts, those that started with the hand
+    behind the can's centre in x lost it within 6 steps 2.8-4.4% of the time, those ahead of it
+    0.7-1.5% (``robosuite_diagnose.py lift``; docs/robosuite_study.md, round 18)."""
     xy_speed_edges: tuple[float, ...] = ()
     """Optional last axis: the hand's xy speed (m/s) bins.  Can: a hand that arrives from
     reach still moving closes its fingers off the can (lift phases of round 6's 5 runs

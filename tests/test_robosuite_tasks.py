@@ -813,11 +813,16 @@ def test_lift_starts_count_the_lifts_that_lose_the_object_early():
     assert np.allclose(st["speed"], [0.08, 0.01, 0.05]) and np.allclose(st["dz"], [0.008, 0.002, -0.002])
     assert st["lost"].tolist() == [True, False, False]
     assert lift_starts(d, phases, early=7)["lost"].tolist() == [True, False, True]
-    table = lift_table(st, speeds=(0.03, 0.06), dz=(0.0, 0.005))
-    assert [(t["speed_lo"], t["dz_lo"], t["n"], t["lost"]) for t in table] == [
+    assert np.allclose(st["dx"], 0.0) and np.allclose(st["dy"], 0.0)
+    table = lift_table(st, ("speed", (0.03, 0.06)), ("dz", (0.0, 0.005)))
+    assert [(t["speed"][0], t["dz"][0], t["n"], t["lost"]) for t in table] == [
         (-np.inf, 0.0, 1, 0.0), (0.03, -np.inf, 1, 0.0), (0.06, 0.005, 1, 1.0)]
+    assert [(t["dz"], t["n"]) for t in lift_table(st, ("dx", ()), ("dz", (0.0,)))] == [
+        ((-np.inf, 0.0), 1), ((0.0, np.inf), 2)]
     with pytest.raises(ValueError, match="lift phase"):
         lift_starts(d, phases[:1])
+    with pytest.raises(ValueError, match="not 'lost'"):
+        lift_table(st, ("lost", ()), ("dz", ()))
 
 
 def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path):
@@ -896,11 +901,13 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     assert out.count("Theorem 3 report") == 2 and "stitched" in out
     from robosuite_bridge.diagnose import lift_starts
     lifts = [lift_starts(TaskSamples.load(r / "samples.npz"), phases_for("stack")) for r in runs]
-    assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--dz=0,0.005"]) == 0
+    assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--rows", "dx=-0.003,0"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == (f"stack: {sum(len(x['lost']) for x in lifts)} lift phases, "
                       f"{sum(int(x['lost'].sum()) for x in lifts)} lost the object within 6 steps")
     assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == sum(len(x["lost"]) for x in lifts) > 0
+    assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--cols", "speed="]) == 0
+    assert len(capsys.readouterr().out.splitlines()) <= 1 + 3  # speed bins only, one column
     with pytest.raises(SystemExit):
         main(["theorem3", "--task", "stack"])  # no --out
     assert "theorem3 needs --out" in capsys.readouterr().err
