@@ -230,7 +230,7 @@ class LiftDiscretizer:
     command edges separate open / closing / holding (measured widths: open 0.080,
     holding the cube ~0.047, closed empty ~0).  Actions: {up, hold, down} x {open,
     close} with x, y held at the lift-start position by a servo (``xy_hold_gain``; 0 for
-    commanding 0; ``hold_on_object``: at the object's).  ``task_reward`` is added on success.
+    commanding 0).  ``task_reward`` is added on success.
     """
 
     edges_zo: tuple[float, ...] = (0.012, 0.026, 0.032, 0.04, 0.06, 0.10)
@@ -246,11 +246,6 @@ class LiftDiscretizer:
     step, and the hand was measured to drift up to 3.2 cm in 15 lift steps); > 0: x, y
     servo to the hand position at the start of the lift phase, command =
     clip(gain * (xy_hold - xy) / 0.05, -1, 1) (drift measured <= 3 mm with gain 2)."""
-    hold_on_object: bool = False
-    """The xy hold's point: the object's xy at the lift's start (the fingers centred on it)
-    instead of the hand's.  Can: of fix 27's training lifts, those that started with the hand
-    behind the can's centre in x lost it within 6 steps 2.8-4.4% of the time, those ahead of it
-    0.7-1.5% (``robosuite_diagnose.py lift``; docs/robosuite_study.md, round 18)."""
     xy_speed_edges: tuple[float, ...] = ()
     """Optional last axis: the hand's xy speed (m/s) bins.  Can: a hand that arrives from
     reach still moving closes its fingers off the can (lift phases of round 6's 5 runs

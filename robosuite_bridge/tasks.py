@@ -235,8 +235,7 @@ class LiftPhase(_Phase):
         return self.d.cells(F)
 
     def start(self, F, ctx):
-        F = np.asarray(F)
-        ctx["hold_xy"] = (F[3:5] if self.d.hold_on_object else F[0:2]).copy()
+        ctx["hold_xy"] = np.asarray(F)[0:2].copy()
 
     def command(self, a, F, ctx):
         return self.d.command(a, F, ctx.get("hold_xy"))

@@ -775,22 +775,6 @@ def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
     assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
 
 
-def test_lift_holds_the_hand_or_centres_it_on_the_object():
-    from dataclasses import replace
-
-    ph = phases_for("can")[1]
-    o = np.array([0.0, 0.0, TABLE + 0.06])
-    F = fv(o + (-0.008, 0.004, 0.005), o)
-    ctx: dict = {}
-    ph.start(F, ctx)
-    assert np.allclose(ctx["hold_xy"], [-0.008, 0.004])  # default: where the hand is
-    assert np.allclose(ph.command(1, F, ctx)[:2], 0.0)
-    centred = replace(ph, d=replace(ph.d, hold_on_object=True))
-    centred.start(F, ctx)
-    assert np.allclose(ctx["hold_xy"], [0.0, 0.0])
-    assert np.allclose(centred.command(1, F, ctx)[:2], [2.0 * 0.008 / 0.05, -2.0 * 0.004 / 0.05])  # the servo's gain 2
-
-
 def test_lift_starts_count_the_lifts_that_lose_the_object_early():
     from robosuite_bridge.diagnose import lift_starts, lift_table
 
