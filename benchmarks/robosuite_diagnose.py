@@ -52,9 +52,9 @@ from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "theorem3", "lift"))
-    ap.add_argument("--out", help="release, trace, theorem3: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
+    ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
-    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3: seeds seed0 .. seed0 + seeds - 1")
+    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
     ap.add_argument("--phase", type=int, default=-1, help="trace: the phase index to print (-1: the last)")

@@ -80,7 +80,7 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     if k is None:
         raise ConfigurationError(f"lift starts need a lift phase, not {[p.name for p in phases]}")
     idx = np.flatnonzero(data.phase == k)
-    eps, first, n = np.unique(data.episode[idx], return_index=True, return_counts=True)
+    _, first, n = np.unique(data.episode[idx], return_index=True, return_counts=True)
     start, end = idx[first], idx[first + n - 1]
     off = data.F[start][:, HAND] - data.F[start][:, OBJ]
     return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dx": off[:, 0], "dy": off[:, 1], "dz": off[:, 2],
@@ -90,14 +90,16 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
 def lift_table(starts: dict, rows=("speed", (0.03, 0.06)), cols=("dz", (0.0, 0.005))) -> list[dict]:
     """``lift_starts`` binned by two of its quantities, ``(name, interior edges)`` each (bins
     [lo, hi)): the count and the fraction lost early, non-empty bins only."""
-    (rn, re), (cn, ce) = rows, cols
+    (rn, r_edges), (cn, c_edges) = rows, cols
     for name in (rn, cn):
         if name not in starts or name == "lost":
             raise ConfigurationError(f"lift starts are binned by {sorted(set(starts) - {'lost'})}, not {name!r}")
-    rb, cb = (-np.inf, *re, np.inf), (-np.inf, *ce, np.inf)
-    nc = len(ce) + 1
-    key = np.digitize(starts[rn], re) * nc + np.digitize(starts[cn], ce)
-    n = np.bincount(key, minlength=(len(re) + 1) * nc)
+    if rn == cn:
+        raise ConfigurationError(f"lift table: rows and columns are both {rn!r}; bin two quantities")
+    rb, cb = (-np.inf, *r_edges, np.inf), (-np.inf, *c_edges, np.inf)
+    nc = len(c_edges) + 1
+    key = np.digitize(starts[rn], r_edges) * nc + np.digitize(starts[cn], c_edges)
+    n = np.bincount(key, minlength=(len(r_edges) + 1) * nc)
     lost = np.bincount(key, weights=starts["lost"].astype(float), minlength=len(n))
     return [{rn: (rb[b // nc], rb[b // nc + 1]), cn: (cb[b % nc], cb[b % nc + 1]), "n": int(n[b]), "lost": lost[b] / n[b]}
             for b in np.flatnonzero(n)]

@@ -807,6 +807,8 @@ def test_lift_starts_count_the_lifts_that_lose_the_object_early():
         lift_starts(d, phases[:1])
     with pytest.raises(ValueError, match="not 'lost'"):
         lift_table(st, ("lost", ()), ("dz", ()))
+    with pytest.raises(ValueError, match="both 'speed'"):
+        lift_table(st, ("speed", (0.06,)), ("speed", ()))
 
 
 def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path):
@@ -890,8 +892,10 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     assert out[0] == (f"stack: {sum(len(x['lost']) for x in lifts)} lift phases, "
                       f"{sum(int(x['lost'].sum()) for x in lifts)} lost the object within 6 steps")
     assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == sum(len(x["lost"]) for x in lifts) > 0
-    assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--cols", "speed="]) == 0
-    assert len(capsys.readouterr().out.splitlines()) <= 1 + 3  # speed bins only, one column
+    assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--rows", "dz=", "--cols", "speed=0.06"]) == 0
+    lines = capsys.readouterr().out.splitlines()[1:]  # one dz bin: the speed's two at most
+    assert 1 <= len(lines) <= 2 and all(line.startswith("  dz [-inf, inf) speed [") for line in lines)
+    assert sum(int(line.split("n=")[1].split()[0]) for line in lines) == sum(len(x["lost"]) for x in lifts)
     with pytest.raises(SystemExit):
         main(["theorem3", "--task", "stack"])  # no --out
     assert "theorem3 needs --out" in capsys.readouterr().err
