@@ -58,17 +58,23 @@ def release_ends(data: TaskSamples, phases) -> np.ndarray:
     return P.offset(data.F2[idx[last][np.searchsorted(eps, data.episode[first])]])
 
 
+def _binned(x, x_edges, y, y_edges, hits) -> list[tuple[int, int, int, float]]:
+    """The non-empty 2-D bins [x_edges[i], x_edges[i + 1]) x [y_edges[j], y_edges[j + 1]) (full
+    edges, outermost included): (i, j, count, fraction of ``hits``), in C order."""
+    ny = len(y_edges) - 1
+    key = (np.digitize(x, x_edges) - 1) * ny + np.digitize(y, y_edges) - 1
+    n = np.bincount(key, minlength=(len(x_edges) - 1) * ny)
+    h = np.bincount(key, weights=np.asarray(hits, float), minlength=len(n))
+    return [(int(b // ny), int(b % ny), int(n[b]), float(h[b] / n[b])) for b in np.flatnonzero(n)]
+
+
 def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.05, np.inf),
                   dz=(-np.inf, 0.01, 0.03, np.inf)) -> list[dict]:
     """Success by the release's xy radius ||(dx, dy)|| and height dz (bins [lo, hi)); only
     non-empty bins."""
     off = np.atleast_2d(offsets)
-    nz = len(dz) - 1
-    key = (np.digitize(np.hypot(off[:, 0], off[:, 1]), radii) - 1) * nz + np.digitize(off[:, 2], dz) - 1
-    n = np.bincount(key, minlength=(len(radii) - 1) * nz)
-    won = np.bincount(key, weights=np.asarray(success, float), minlength=len(n))
-    return [{"r_lo": radii[k // nz], "r_hi": radii[k // nz + 1], "dz_lo": dz[k % nz], "dz_hi": dz[k % nz + 1],
-             "n": int(n[k]), "success": won[k] / n[k]} for k in np.flatnonzero(n)]
+    return [{"r_lo": radii[i], "r_hi": radii[i + 1], "dz_lo": dz[j], "dz_hi": dz[j + 1], "n": n, "success": f}
+            for i, j, n, f in _binned(np.hypot(off[:, 0], off[:, 1]), radii, off[:, 2], dz, success)]
 
 
 def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
@@ -97,12 +103,8 @@ def lift_table(starts: dict, rows=("speed", (0.03, 0.06)), cols=("dz", (0.0, 0.0
     if rn == cn:
         raise ConfigurationError(f"lift table: rows and columns are both {rn!r}; bin two quantities")
     rb, cb = (-np.inf, *r_edges, np.inf), (-np.inf, *c_edges, np.inf)
-    nc = len(c_edges) + 1
-    key = np.digitize(starts[rn], r_edges) * nc + np.digitize(starts[cn], c_edges)
-    n = np.bincount(key, minlength=(len(r_edges) + 1) * nc)
-    lost = np.bincount(key, weights=starts["lost"].astype(float), minlength=len(n))
-    return [{rn: (rb[b // nc], rb[b // nc + 1]), cn: (cb[b % nc], cb[b % nc + 1]), "n": int(n[b]), "lost": lost[b] / n[b]}
-            for b in np.flatnonzero(n)]
+    return [{rn: (rb[i], rb[i + 1]), cn: (cb[j], cb[j + 1]), "n": n, "lost": f}
+            for i, j, n, f in _binned(starts[rn], rb, starts[cn], cb, starts["lost"])]
 
 
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,
