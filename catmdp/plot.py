@@ -347,29 +347,32 @@ def plot_grid_values(values, shape, policy_arrows=None, path=None, *, title=None
 
 
 def load_anchor_curves(path=ANCHORS_CSV, runs: Sequence[str] | None = None) -> dict:
-    """The authors' curves: {run: (env_steps, mean success rate, n_seeds)}, the mean over
-    seeds (``seed_run``) of ``success_rate`` at each ``env_step`` (5 seeds per run in the
-    shipped file; a step reached by fewer seeds averages those present, and n_seeds
-    says how many)."""
-    acc: dict[str, dict[float, list[float]]] = {}
+    """The authors' curves: {run: (env_steps, mean success rate, n_seeds, counts)}, the
+    mean over seeds (``seed_run``) of ``success_rate`` at each ``env_step`` (5 seeds per run
+    in the shipped file; a step reached by fewer seeds averages those present, and n_seeds
+    says how many); counts = (successful, all) evaluation episodes per step summed over
+    those seeds, shape (steps, 2), from the optional ``episodes`` column (None without it)."""
+    acc: dict[str, dict[float, list[tuple[float, float]]]] = {}
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
             need = {"run", "seed_run", "env_step", "success_rate"}
             if reader.fieldnames is None or not need <= set(reader.fieldnames):
                 raise ValueError(f"{path}: needs columns {sorted(need)}, has {reader.fieldnames}")
+            counted = "episodes" in reader.fieldnames
             for row in reader:
                 if runs is not None and row["run"] not in runs:
                     continue
                 acc.setdefault(row["run"], {}).setdefault(float(row["env_step"]), []).append(
-                    float(row["success_rate"]))
+                    (float(row["success_rate"]), float(row["episodes"]) if counted else np.nan))
     except OSError as exc:
         raise FileNotFoundError(f"cannot read anchor curves {path}: {exc}") from exc
     out = {}
     for run, by_step in acc.items():
         steps = np.array(sorted(by_step))
-        out[run] = (steps, np.array([np.mean(by_step[s]) for s in steps]),
-                    np.array([len(by_step[s]) for s in steps]))
+        got = [np.array(by_step[s]) for s in steps]
+        counts = np.rint([[g[:, 0] @ g[:, 1], g[:, 1].sum()] for g in got]).astype(np.int64) if counted else None
+        out[run] = (steps, np.array([g[:, 0].mean() for g in got]), np.array([len(g) for g in got]), counts)
     return out
 
 

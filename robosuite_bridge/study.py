@@ -31,6 +31,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from catmdp.errors import ConfigurationError
 
@@ -392,12 +393,25 @@ def collect(out, curves=None) -> list[dict]:
     return rows
 
 
+def success_interval(wins: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) ``level`` interval of a success rate seen as wins of n
+    episodes; (0, 1) for no episodes."""
+    if n == 0:
+        return 0.0, 1.0
+    ci = stats.binomtest(wins, n).proportion_ci(level, method="exact")
+    return float(ci.low), float(ci.high)
+
+
 def summary(rows, anchors: dict | None = None) -> list[dict]:
     """Per (task, method): the mean over seeds at each checkpoint ordinal (checkpoint k of
     every seed; steps = the largest of the seeds' step counts there, so "first >= 0.9" is
     never flattered), the first such checkpoint with mean >= 0.9, the last common one's
     mean and std, next to the authors' run (first 5-seed mean >= 0.9, last-step mean) and
-    the issue's target (one tenth of their steps, final at least theirs)."""
+    the issue's target (one tenth of their steps, final at least theirs).  The last
+    checkpoint's episodes are also pooled over seeds: ``final_wins`` of ``final_episodes``
+    with an exact (Clopper-Pearson) 95% interval ``final_ci``, against the authors' pooled
+    last-step episodes, and ``p_below``: the one-sided Fisher exact test's p-value that our
+    success rate is below theirs (small = a real shortfall, not evaluation noise)."""
     if anchors is None:
         from catmdp.plot import load_anchor_curves
 
@@ -407,25 +421,33 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
             anchors = {}
     out = []
     for task, method in sorted({(r["task"], r["method"]) for r in rows}):
-        per: dict[int, list[tuple[int, float]]] = {}
+        per: dict[int, list[tuple[int, float, int]]] = {}
         for r in rows:
             if r["task"] == task and r["method"] == method:
-                per.setdefault(int(r["seed"]), []).append((int(r["train_steps"]), float(r["success_rate"])))
+                per.setdefault(int(r["seed"]), []).append(
+                    (int(r["train_steps"]), float(r["success_rate"]), int(r["eval_episodes"])))
         k = min(len(v) for v in per.values())
-        cp = np.array([sorted(v)[:k] for v in per.values()])  # (seed, checkpoint, (steps, success))
+        cp = np.array([sorted(v)[:k] for v in per.values()])  # (seed, checkpoint, (steps, success, episodes))
         steps, succ = cp[:, :, 0].max(axis=0).astype(np.int64), cp[:, :, 1]
         mean = succ.mean(axis=0)
         hit = np.flatnonzero(mean >= 0.9 - 1e-9)
+        n = int(cp[:, -1, 2].sum())
+        wins = int(np.rint(cp[:, -1, 1] @ cp[:, -1, 2]))
         row = {"task": task, "method": method, "seeds": len(per), "steps": int(steps[-1]),
                "curve": " ".join(f"{s}:{m:.2f}" for s, m in zip(steps, mean)),
                "first_0.9": int(steps[hit[0]]) if len(hit) else None,
-               "final_mean": float(mean[-1]), "final_std": float(succ[:, -1].std())}
+               "final_mean": float(mean[-1]), "final_std": float(succ[:, -1].std()),
+               "final_wins": wins, "final_episodes": n, "final_ci": success_interval(wins, n)}
         run = ANCHOR_RUNS.get(task, {}).get(method)
         if run in anchors:
-            x, y, _ = anchors[run]
+            x, y, _, counts = anchors[run]
             a_hit = np.flatnonzero(y >= 0.9 - 1e-9)
             row.update(authors_run=run, authors_first_0_9=int(x[a_hit[0]]) if len(a_hit) else None,
                        authors_final=float(y[-1]))
+            if counts is not None:
+                a_wins, a_n = (int(c) for c in counts[-1])
+                row.update(authors_wins=a_wins, authors_episodes=a_n, p_below=float(stats.fisher_exact(
+                    [[wins, n - wins], [a_wins, a_n - a_wins]], alternative="less").pvalue))
             if method != "baseline" and row["authors_first_0_9"] is not None:
                 target = row["authors_first_0_9"] / 10
                 row["target_steps"] = target
@@ -440,14 +462,18 @@ def summary_markdown(table: list[dict]) -> str:
     def n(v):
         return "never" if v is None else f"{int(v):,}"
     lines = ["| task | method | seeds | ours: first mean >= 0.9 | authors: first >= 0.9 | target | "
-             "ours: final mean +- std (steps) | authors: final | met? |", "|" + " --- |" * 9]
+             "ours: final mean +- std (steps) | authors: final | met? | final episodes: ours [95% CI] "
+             "vs authors' (p ours below) |", "|" + " --- |" * 10]
     for r in table:
         a = "authors_run" in r
+        lo, hi = r["final_ci"]
+        pooled = f"{r['final_wins']}/{r['final_episodes']} [{lo:.2f}, {hi:.2f}]" + (
+            f" vs {r['authors_wins']}/{r['authors_episodes']} (p {r['p_below']:.3f})" if "p_below" in r else "")
         cells = [r["task"], r["method"], str(r["seeds"]), n(r["first_0.9"]),
                  n(r["authors_first_0_9"]) if a else "-", n(r["target_steps"]) if "target_steps" in r else "-",
                  f"{r['final_mean']:.2f} +- {r['final_std']:.2f} ({r['steps']:,})",
                  f"{r['authors_final']:.2f}" if a else "-",
-                 ("yes" if r["met"] else "no") if "met" in r else "-"]
+                 ("yes" if r["met"] else "no") if "met" in r else "-", pooled]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

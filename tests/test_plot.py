@@ -132,17 +132,20 @@ def test_plot_curves_with_anchors(tmp_path):
     if plot.ANCHORS_CSV.exists():
         anc = plot.load_anchor_curves(plot.ANCHORS_CSV)
         assert "CompLift-v1" in anc
-        x, y, k = anc["CompLift-v1"]
+        x, y, k, counts = anc["CompLift-v1"]
         assert np.all(np.diff(x) > 0) and k.max() == 5 and 0 <= y.min() and y.max() <= 1
+        np.testing.assert_allclose(counts[:, 0] / counts[:, 1], y)
         fig = plot.plot_curves(curves, tmp_path / "ca.png", anchors=True, anchor_runs=["CompLift-v1", "CompStack-v1"])
         assert len(fig.axes[0].lines) == 4
         assert_png(tmp_path / "ca.png")
     csv = tmp_path / "a.csv"
     csv.write_text("run,seed_run,env_step,success_rate,episodes\n"
                    "r,s1,0,0.0,20\nr,s1,10,0.5,20\nr,s2,0,0.2,20\nr,s2,10,0.7,20\n")
-    x, y, k = plot.load_anchor_curves(csv)["r"]
+    x, y, k, counts = plot.load_anchor_curves(csv)["r"]
     np.testing.assert_allclose(y, [0.1, 0.6])
-    assert list(k) == [2, 2]
+    assert list(k) == [2, 2] and counts.tolist() == [[4, 40], [24, 40]]
+    (tmp_path / "n.csv").write_text("run,seed_run,env_step,success_rate\nr,s1,0,0.5\n")
+    assert plot.load_anchor_curves(tmp_path / "n.csv")["r"][3] is None
     fig = plot.plot_curves({"r": (x, y)}, tmp_path / "cb.png", anchors=csv)
     assert fig.axes[0].lines[0].get_color() == fig.axes[0].lines[1].get_color()
     assert_png(tmp_path / "cb.png")

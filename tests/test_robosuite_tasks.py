@@ -520,22 +520,55 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     from robosuite_bridge import study
 
     def row(seed, steps, succ, method="compositional"):
-        return {"task": "stack", "method": method, "seed": seed, "train_steps": steps, "success_rate": succ}
+        return {"task": "stack", "method": method, "seed": seed, "train_steps": steps, "success_rate": succ,
+                "eval_episodes": 10}
     rows = [row(0, 1000, 0.8), row(0, 2010, 1.0), row(0, 3000, 1.0),
             row(1, 1020, 1.0), row(1, 2000, 0.8), row(1, 3050, 0.9),
             row(0, 1000, 0.0, "baseline")]
-    anchors = {"CompStack-v1": (np.array([0, 10000, 20000, 30000]), np.array([0.0, 0.5, 0.95, 0.93]), None)}
+    anchors = {"CompStack-v1": (np.array([0, 10000, 20000, 30000]), np.array([0.0, 0.5, 0.95, 0.93]), None,
+                                np.array([[0, 100], [50, 100], [95, 100], [93, 100]]))}
     got = {r["method"]: r for r in study.summary(rows, anchors)}
     comp = got["compositional"]
     assert comp["seeds"] == 2 and comp["first_0.9"] == 1020 and comp["steps"] == 3050  # the slower seed's steps
     assert comp["final_mean"] == pytest.approx(0.95) and comp["final_std"] == pytest.approx(0.05)
     assert comp["authors_first_0_9"] == 20000 and comp["target_steps"] == 2000 and comp["met"] is True
     assert "met" not in got["baseline"] and got["baseline"]["first_0.9"] is None
+    # the last checkpoints pooled: 10 + 9 of 20 episodes against the authors' 93 of 100
+    assert (comp["final_wins"], comp["final_episodes"], comp["authors_wins"], comp["authors_episodes"]) == (19, 20, 93, 100)
+    assert comp["final_ci"] == pytest.approx(study.success_interval(19, 20)) and comp["p_below"] > 0.5
     text = study.summary_markdown(study.summary(rows, anchors))
-    assert "| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 | yes |" in text
+    lo, hi = comp["final_ci"]
+    assert (f"| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 | yes | "
+            f"19/20 [{lo:.2f}, {hi:.2f}] vs 93/100 (p {comp['p_below']:.3f}) |") in text
+    assert "| stack | baseline | 1 | never | - | - | 0.00 +- 0.00 (1,000) | - | - | 0/10 [0.00, 0.31] |" in text
     # a final below the authors' fails the target even when 0.9 came early
     rows[5]["success_rate"] = 0.7
     assert study.summary(rows, anchors)[1]["met"] is False
+
+
+def test_success_interval_is_the_exact_binomial_one_and_p_below_is_fishers_tail():
+    """Clopper-Pearson: at the lower end L, P(X >= k | L) = 2.5%; at the upper end U,
+    P(X <= k | U) = 2.5%; 0 wins give L = 0 and n wins U = 1.  p_below is the hypergeometric
+    probability of our wins or fewer given the pooled wins (Fisher's one-sided test)."""
+    from scipy import stats
+
+    from robosuite_bridge import study
+
+    for k, n in ((46, 50), (1, 10), (7, 30)):
+        lo, hi = study.success_interval(k, n)
+        assert lo < k / n < hi
+        assert stats.binom.sf(k - 1, n, lo) == pytest.approx(0.025, rel=1e-6)
+        assert stats.binom.cdf(k, n, hi) == pytest.approx(0.025, rel=1e-6)
+    assert study.success_interval(0, 10)[0] == 0.0 and study.success_interval(10, 10)[1] == 1.0
+    assert study.success_interval(0, 0) == (0.0, 1.0)
+    rows = [{"task": "can", "method": "compositional", "seed": s, "train_steps": 100, "success_rate": w / 10,
+             "eval_episodes": 10} for s, w in enumerate((10, 9, 9, 10, 8))]
+    anchors = {"CompPickPlaceCan-v1": (np.array([0, 10]), np.array([0.5, 1.0]), None, np.array([[50, 100], [100, 100]]))}
+    got = study.summary(rows, anchors)[0]
+    wins, n, a_wins, a_n = 46, 50, 100, 100  # pooled: 46 + 100 of 150 won, 50 drawn for ours
+    tail = stats.hypergeom.cdf(wins, n + a_n, wins + a_wins, n)
+    assert (got["final_wins"], got["final_episodes"]) == (wins, n) and got["p_below"] == pytest.approx(tail)
+    assert got["p_below"] < 0.05 and got["met"] is False
 
 
 def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
