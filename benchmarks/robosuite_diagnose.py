@@ -45,14 +45,25 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     scripted_release,
     trace_failures,
 )
-from robosuite_bridge.study import first_steps, greedy_chooser, theorem3_text  # noqa: E402
+from robosuite_bridge.study import (  # noqa: E402
+    find_lift,
+    first_steps,
+    greedy_chooser,
+    load_lift_samples,
+    sources_for,
+    theorem3_text,
+)
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "theorem3", "lift"))
-    ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/compositional/seed_K/samples.npz)")
+    ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
+    ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
+                    help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
+    ap.add_argument("--lift-samples", default=None, metavar="PATH",
+                    help="reuse, recycle: the Lift samples (default OUT/lift/compositional/seed_K/samples.npz, as the study)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
@@ -86,15 +97,20 @@ def main(argv=None) -> int:
     if a.out is None:
         ap.error(f"{a.what} needs --out (a study directory)")
     phases = phases_for(a.task)
-    runs = Path(a.out) / a.task / "compositional"
+    runs = Path(a.out) / a.task / a.method
 
     def samples(seed):
         path = runs / f"seed_{seed}" / "samples.npz"
         if a.upto is not None:
             return first_steps(path.parent, a.upto)
         if not path.exists():
-            raise FileNotFoundError(f"{path}: no finished compositional run of {a.task} seed {seed}")
+            raise FileNotFoundError(f"{path}: no finished {a.method} run of {a.task} seed {seed}")
         return TaskSamples.load(path)
+
+    def sources(seed):
+        if a.method == "compositional":
+            return {}
+        return sources_for(a.method, a.task, load_lift_samples(find_lift(a.lift_samples, a.out, seed)))[0]
     if a.what == "release":
         runs_data = [samples(s) for s in range(a.seed0, a.seed0 + a.seeds)]
         parts = [release_offsets(d, phases) for d in runs_data]
@@ -128,7 +144,8 @@ def main(argv=None) -> int:
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):
-            _, (pol, _) = greedy_chooser(phases, samples(seed), {}, 0.95, None, TASKS[a.task].pessimism, report=True)
+            _, (pol, _) = greedy_chooser(phases, samples(seed), sources(seed), 0.95, None, TASKS[a.task].pessimism,
+                                         report=True)
             print(f"{a.task} seed {seed}: forward-moving: {pol.forward_moving}")
             print(theorem3_text(pol))
         return 0
@@ -139,7 +156,7 @@ def main(argv=None) -> int:
     env = TaskEnv(a.task, a.seed)
     try:
         rows = trace_failures(env, phases, data, a.phase % len(phases), a.episodes, at,
-                              pessimism=TASKS[a.task].pessimism, last=a.last)
+                              pessimism=TASKS[a.task].pessimism, last=a.last, sources=sources(a.seed))
     finally:
         env.close()
     for r in rows:

@@ -19,6 +19,7 @@ from .tasks import (
     LiftPhase,
     PlaceDiscretizer,
     TaskSamples,
+    phase_data,
     phase_estimate,
     run_task_episode,
     send_command,
@@ -108,19 +109,21 @@ def lift_table(starts: dict, rows=("speed", (0.03, 0.06)), cols=("dz", (0.0, 0.0
 
 
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,
-                   pessimism: Pessimism = NO_PESSIMISM, last: int = 20) -> list[dict]:
+                   pessimism: Pessimism = NO_PESSIMISM, last: int = 20, sources=None) -> list[dict]:
     """Run the evaluated policy (``study.evaluate``'s) on ``n_eps`` placements ``[p0, p1 +
     j]``; for each episode the outcome, where ``phase`` first commanded ``open`` (no hand
     motion: ``release``, the object - goal offset, the env's ``yaw_error`` and ``tilt`` if it
     has them, or None), and for the failures the last ``last`` steps of ``phase``: offsets, finger
     width and command, cell, action, that pair's sample count ``n``, the fraction of its
-    samples that stayed in the cell, and the model's value."""
+    samples that stayed in the cell, and the model's value.  ``sources``: the per-phase model
+    sources of a reuse or recycle run (``study.sources_for``; None: compositional)."""
     P = phases[phase]
     still = P.still if isinstance(P, PlaceDiscretizer) else np.zeros(P.n_actions, bool)
-    est = phase_estimate(data, phase, P)
+    sources = sources or {}
+    est = phase_estimate(phase_data(data, sources.get(phase), phase, P), phase, P)
     stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
     index = est.pair_index()
-    choose, (pol, _) = greedy_chooser(phases, data, {}, gamma, None, pessimism)
+    choose, (pol, _) = greedy_chooser(phases, data, sources, gamma, None, pessimism)
     steps: list[str] = []
     release: dict = {}
 

@@ -869,6 +869,36 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
                        for rel in won)
 
 
+def test_diagnose_theorem3_and_trace_build_a_reuse_run_with_its_lift_samples(tmp_path, capsys, stack_data):
+    """``--method reuse`` (or recycle) reads OUT/<task>/<method> and builds the run's models with
+    its Lift samples, as the study evaluated them: the printed report is that model's, the
+    traced episodes are the evaluated policy's; without Lift samples it is a ConfigurationError."""
+    import runpy
+    from pathlib import Path
+
+    from catmdp.errors import ConfigurationError
+    from robosuite_bridge import study
+    from robosuite_bridge.diagnose import trace_failures
+
+    lift = stack_data.select(stack_data.phase < 2)
+    lift.save(tmp_path / "lift.npz")
+    study.run("stack", "reuse", 0, 150, tmp_path, 150, 1, lift=lift, env=FakeStack(), log=lambda *_: None)
+    data = TaskSamples.load(tmp_path / "stack" / "reuse" / "seed_0" / "samples.npz")
+    phases, src = phases_for("stack"), study.sources_for("reuse", "stack", lift)[0]
+    _, (pol, _) = study.greedy_chooser(phases, data, src, 0.95, None, study.TASKS["stack"].pessimism, report=True)
+    _, (own, _) = study.greedy_chooser(phases, data, {}, 0.95, None, study.TASKS["stack"].pessimism, report=True)
+    assert study.theorem3_text(pol) != study.theorem3_text(own)  # the Lift samples change the models
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    args = ["theorem3", "--out", str(tmp_path), "--task", "stack", "--method", "reuse", "--seeds", "1"]
+    assert main(args + ["--lift-samples", str(tmp_path / "lift.npz")]) == 0
+    assert capsys.readouterr().out == f"stack seed 0: forward-moving: {pol.forward_moving}\n{study.theorem3_text(pol)}\n"
+    with pytest.raises(ConfigurationError, match="need Lift samples"):
+        main(args)
+    rows = trace_failures(FakeStack(), phases, data, 1, 3, (0, 1_000_000), last=2, sources=src)
+    ev = study.evaluate(FakeStack(), phases, data, src, 0, 3, 0.95)
+    assert sum(r["success"] for r in rows) == round(ev["success_rate"] * 3)
+
+
 def test_scripted_release_succeeds_over_the_goal_only():
     from robosuite_bridge.diagnose import scripted_release
 
