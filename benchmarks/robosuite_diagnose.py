@@ -96,6 +96,8 @@ def main(argv=None) -> int:
         return drop(a)
     if a.out is None:
         ap.error(f"{a.what} needs --out (a study directory)")
+    if a.lift_samples is not None and a.method == "compositional":
+        ap.error("--lift-samples builds reuse's and recycle's models; with --method compositional it would be ignored")
     phases = phases_for(a.task)
     runs = Path(a.out) / a.task / a.method
 

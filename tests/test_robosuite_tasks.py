@@ -894,6 +894,9 @@ def test_diagnose_theorem3_and_trace_build_a_reuse_run_with_its_lift_samples(tmp
     assert capsys.readouterr().out == f"stack seed 0: forward-moving: {pol.forward_moving}\n{study.theorem3_text(pol)}\n"
     with pytest.raises(ConfigurationError, match="need Lift samples"):
         main(args)
+    with pytest.raises(SystemExit):  # Lift samples for a compositional run: refused, not ignored
+        main(["theorem3", "--out", str(tmp_path), "--task", "stack", "--lift-samples", str(tmp_path / "lift.npz")])
+    assert "would be ignored" in capsys.readouterr().err
     rows = trace_failures(FakeStack(), phases, data, 1, 3, (0, 1_000_000), last=2, sources=src)
     ev = study.evaluate(FakeStack(), phases, data, src, 0, 3, 0.95)
     assert sum(r["success"] for r in rows) == round(ev["success_rate"] * 3)
