@@ -424,6 +424,9 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
         per: dict[int, list[tuple[int, float, int]]] = {}
         for r in rows:
             if r["task"] == task and r["method"] == method:
+                if not str(r.get("eval_episodes", "")).strip():
+                    raise ConfigurationError(f"curve row {task}/{method} seed {r['seed']} at {r['train_steps']} steps "
+                                             "has no eval_episodes (a curves.csv of robosuite_study.py has them)")
                 per.setdefault(int(r["seed"]), []).append(
                     (int(r["train_steps"]), float(r["success_rate"]), int(r["eval_episodes"])))
         k = min(len(v) for v in per.values())

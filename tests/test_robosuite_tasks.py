@@ -517,6 +517,7 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
 
 
 def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
+    from catmdp.errors import ConfigurationError
     from robosuite_bridge import study
 
     def row(seed, steps, succ, method="compositional"):
@@ -541,6 +542,8 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     assert (f"| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 | yes | "
             f"19/20 [{lo:.2f}, {hi:.2f}] vs 93/100 (p {comp['p_below']:.3f}) |") in text
     assert "| stack | baseline | 1 | never | - | - | 0.00 +- 0.00 (1,000) | - | - | 0/10 [0.00, 0.31] |" in text
+    with pytest.raises(ConfigurationError, match="stack/compositional seed 1 at 2000 steps has no eval_episodes"):
+        study.summary([{k: v for k, v in r.items() if k != "eval_episodes" or r is not rows[4]} for r in rows], anchors)
     # a final below the authors' fails the target even when 0.9 came early
     rows[5]["success_rate"] = 0.7
     assert study.summary(rows, anchors)[1]["met"] is False
