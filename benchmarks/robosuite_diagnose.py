@@ -109,10 +109,9 @@ def main(argv=None) -> int:
             raise FileNotFoundError(f"{path}: no finished {a.method} run of {a.task} seed {seed}")
         return TaskSamples.load(path)
 
-    def sources(seed):
-        if a.method == "compositional":
-            return {}
-        return sources_for(a.method, a.task, load_lift_samples(find_lift(a.lift_samples, a.out, seed)))[0]
+    def sources(seed):  # sources_for gives compositional {}; only reuse and recycle read Lift samples
+        lift = None if a.method == "compositional" else load_lift_samples(find_lift(a.lift_samples, a.out, seed))
+        return sources_for(a.method, a.task, lift)[0]
     if a.what == "release":
         runs_data = [samples(s) for s in range(a.seed0, a.seed0 + a.seeds)]
         parts = [release_offsets(d, phases) for d in runs_data]
