@@ -205,6 +205,11 @@ def estimate(cells, actions, next_cells, rewards, n_cells: int, n_actions: int,
     rewards = np.asarray(rewards, dtype=np.float64)
     keep = ~np.isin(cells, np.asarray(list(exclude_cells), dtype=np.int64))
     cells, actions, next_cells, rewards = cells[keep], actions[keep], next_cells[keep], rewards[keep]
+    bad = np.flatnonzero((actions < 0) | (actions >= n_actions))
+    if len(bad):  # cells * n_actions + actions would fold it into another pair
+        k = int(bad[0])
+        raise ConfigurationError(f"{len(bad)} samples have an action outside 0..{n_actions - 1}: the first, action "
+                                 f"{int(actions[k])} at cell {int(cells[k])} (samples of another phase setting?)")
     key = cells * n_actions + actions
     uniq, inv = np.unique(key, return_inverse=True)
     inv = inv.ravel()

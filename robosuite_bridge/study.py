@@ -115,7 +115,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     (default ``TASKS[task]``) gives the pessimism and the frontier rule (ablations)."""
     spec = spec or TASKS[task]
     exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
-    phases = phases_for(task)
+    phases = phases_for(spec)
     sources, frozen = sources_for(method, task, lift)
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
@@ -308,7 +308,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
     if method == "baseline":
         raise ConfigurationError("--heldout runs the zig-zag's models (compositional, reuse, recycle), not baseline")
     spec = spec or TASKS[task]
-    phases = phases_for(task)
+    phases = phases_for(spec)
     base = Path(out) / task / method
     rows = []
     for seed in seeds:
@@ -337,6 +337,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
     parts = ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
         ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
+        (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"
@@ -549,6 +550,8 @@ def main(argv=None) -> int:
                     help="override the evaluation models' 'no effect' pseudo-samples per pair (TaskSpec.eval_stay)")
     ap.add_argument("--stay-phases", default=None, metavar="P,Q",
                     help="override the phases that get them (TaskSpec.eval_stay_phases; 'all': every phase)")
+    ap.add_argument("--reach-speed", default=None, metavar="E1,E2",
+                    help="override reach's hand-speed edges (m/s; TaskSpec.reach_speed); train and evaluate with the same")
     ap.add_argument("--frontier", choices=("on", "off"), default=None,
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
     ap.add_argument("--heldout", type=int, default=0, metavar="N",
@@ -575,6 +578,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
+    if a.reach_speed is not None:
+        over["reach_speed"] = tuple(float(x) for x in a.reach_speed.split(",") if x)
     if a.stay_phases is not None:  # "all": None, every phase
         over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}

@@ -79,6 +79,9 @@ class TaskSpec:
     place only five seeds' final models placed 96 of 100 held-out cans against 84 (round 17)."""
     eval_stay_phases: tuple[str, ...] | None = None
     """The phases that get ``eval_stay`` (``Pessimism.stay_phases``); None: every phase."""
+    reach_speed: tuple[float, ...] = ()
+    """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
+    interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -106,6 +109,9 @@ class TaskSpec:
                                      f"{list(self.phases)}")
         if not 0.0 <= self.turn_handle <= 1.0:
             raise ConfigurationError(f"turn_handle must lie in [0, 1] (a normalized command), got {self.turn_handle!r}")
+        if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
+            raise ConfigurationError(f"task {self.name!r}: reach_speed must be increasing positive edges (m/s), "
+                                     f"got {self.reach_speed!r}")
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -554,7 +560,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
         if p in over:
             out.append(over[p])
         elif p == "reach":
-            out.append(ReachPhase())
+            out.append(ReachPhase(ReachDiscretizer(speed_edges=spec.reach_speed, include_stay=True))
+                       if spec.reach_speed else ReachPhase())
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else

@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from catmdp.errors import ConfigurationError
 from robosuite_bridge.samples import Pessimism, estimate
 from robosuite_bridge.tasks import (
     N_TASK_FEAT,
@@ -1057,3 +1058,36 @@ def test_heldout_names_say_which_phases_got_the_pseudo_samples():
     assert heldout_name("nut", replace(nut, eval_stay_phases=None)) == "heldout_stayall.csv"
     assert heldout_name("nut", replace(nut, eval_stay_phases=("lift", "place"))) == "heldout_staylift-place.csv"
     assert nut.pessimism.stay_for("place") == 3 and nut.pessimism.stay_for("lift") == 0
+
+
+def test_reach_speed_makes_reached_need_a_slow_hand():
+    """``TaskSpec.reach_speed``: reach gets the hand-speed axis and ``stay``; a hand at the
+    grasp point still moving faster than the first edge has not reached; the default is none."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    slow = replace(can, reach_speed=(0.06,))
+    r, r0 = phases_for(slow)[0], phases_for(can)[0]
+    assert r.d.speed_edges == (0.06,) and r.n_actions == r0.n_actions + 1 == 13
+    assert r.action_name(12) == "stay" and r0.d.speed_edges == ()
+    still = fv([0, 0, TABLE + 0.02], [0, 0, TABLE + 0.02])
+    moving = still.copy()
+    moving[9:12] = (0.05, 0.0, -0.04)  # ||v|| 0.064 m/s
+    assert r0.goal(moving)[0] and r0.goal(still)[0]
+    assert r.goal(still)[0] and not r.goal(moving)[0]
+    assert r.terminal_cells() == (int(r.cells(still)[0]),)
+    assert heldout_name("can", slow) == "heldout_reach0.06.csv" and heldout_name("can", can) == "heldout.csv"
+    for bad in ((0.1, 0.06), (0.0,), (0.06, 0.06)):
+        with pytest.raises(ConfigurationError, match="reach_speed"):
+            replace(can, reach_speed=bad)
+
+
+def test_estimate_refuses_actions_outside_the_phase():
+    """An action index past the phase's actions (samples of a reach with ``stay`` read by one
+    without) would fold into the next cell's pairs: a clear error naming it instead."""
+    ok = estimate([0, 1], [1, 0], [1, 1], [0.0, 0.0], n_cells=2, n_actions=2)
+    assert ok.pairs.tolist() == [[0, 1], [1, 0]]
+    with pytest.raises(ConfigurationError, match="action 2 at cell 0"):
+        estimate([0, 1], [2, 0], [1, 1], [0.0, 0.0], n_cells=2, n_actions=2)
+    with pytest.raises(ConfigurationError, match="action -1 at cell 1"):
+        estimate([0, 1], [0, -1], [1, 1], [0.0, 0.0], n_cells=2, n_actions=2)
