@@ -60,6 +60,11 @@ ANCHOR_RUNS = {
     "can": {"compositional": "CompPickPlaceCan-v1", "baseline": "BaselineCompPickPlaceCan-v1",
             "recycle": "CompPickPlaceCan-v1-recycle"},
 }
+AUTHORS_FINAL = 5
+"""The authors' final success = their 5-seed mean averaged over their last ``AUTHORS_FINAL``
+evaluation checkpoints (2,000 steps apart): it reproduces every final of the issue to two
+decimals (Stack 0.91, Nut 0.96, Can 0.98; baselines 0.33, 0.19, 0.46), which their last step
+alone does not (0.93, 0.98, 1.00; 0.30, 0.20, 0.44)."""
 LEGACY_LIFT = "/tmp/robosuite_lift_hold/seed_0/samples"
 HELDOUT = (7, 2_000_000)
 """Held-out placements ``[7, 2_000_000 + j]``: disjoint from every seed's evaluation
@@ -407,12 +412,14 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
     """Per (task, method): the mean over seeds at each checkpoint ordinal (checkpoint k of
     every seed; steps = the largest of the seeds' step counts there, so "first >= 0.9" is
     never flattered), the first such checkpoint with mean >= 0.9, the last common one's
-    mean and std, next to the authors' run (first 5-seed mean >= 0.9, last-step mean) and
-    the issue's target (one tenth of their steps, final at least theirs).  The last
-    checkpoint's episodes are also pooled over seeds: ``final_wins`` of ``final_episodes``
-    with an exact (Clopper-Pearson) 95% interval ``final_ci``, against the authors' pooled
-    last-step episodes, and ``p_below``: the one-sided Fisher exact test's p-value that our
-    success rate is below theirs (small = a real shortfall, not evaluation noise)."""
+    mean and std, next to the authors' run (first 5-seed mean >= 0.9; final: the mean over
+    their last ``AUTHORS_FINAL`` checkpoints, the issue's numbers, and ``authors_last``, the
+    last step's) and the issue's target (one tenth of their steps, final at least theirs).
+    The last checkpoint's episodes are also pooled over seeds: ``final_wins`` of
+    ``final_episodes`` with an exact (Clopper-Pearson) 95% interval ``final_ci``, against
+    the authors' episodes pooled over those last checkpoints and seeds, and ``p_below``: the
+    one-sided Fisher exact test's p-value that our success rate is below theirs (small = a
+    real shortfall, not evaluation noise)."""
     if anchors is None:
         from catmdp.plot import load_anchor_curves
 
@@ -447,9 +454,9 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
             x, y, _, counts = anchors[run]
             a_hit = np.flatnonzero(y >= 0.9 - 1e-9)
             row.update(authors_run=run, authors_first_0_9=int(x[a_hit[0]]) if len(a_hit) else None,
-                       authors_final=float(y[-1]))
+                       authors_final=float(y[-AUTHORS_FINAL:].mean()), authors_last=float(y[-1]))
             if counts is not None:
-                a_wins, a_n = (int(c) for c in counts[-1])
+                a_wins, a_n = (int(c) for c in counts[-AUTHORS_FINAL:].sum(axis=0))
                 row.update(authors_wins=a_wins, authors_episodes=a_n, p_below=float(stats.fisher_exact(
                     [[wins, n - wins], [a_wins, a_n - a_wins]], alternative="less").pvalue))
             if method != "baseline" and row["authors_first_0_9"] is not None:
@@ -466,7 +473,8 @@ def summary_markdown(table: list[dict]) -> str:
     def n(v):
         return "never" if v is None else f"{int(v):,}"
     lines = ["| task | method | seeds | ours: first mean >= 0.9 | authors: first >= 0.9 | target | "
-             "ours: final mean +- std (steps) | authors: final | met? | final episodes: ours [95% CI] "
+             f"ours: final mean +- std (steps) | authors: final, last {AUTHORS_FINAL} checkpoints (last) | met? | "
+             "final episodes: ours [95% CI] "
              "vs authors' (p ours below) |", "|" + " --- |" * 10]
     for r in table:
         a = "authors_run" in r
@@ -476,7 +484,7 @@ def summary_markdown(table: list[dict]) -> str:
         cells = [r["task"], r["method"], str(r["seeds"]), n(r["first_0.9"]),
                  n(r["authors_first_0_9"]) if a else "-", n(r["target_steps"]) if "target_steps" in r else "-",
                  f"{r['final_mean']:.2f} +- {r['final_std']:.2f} ({r['steps']:,})",
-                 f"{r['authors_final']:.2f}" if a else "-",
+                 f"{r['authors_final']:.2f} ({r['authors_last']:.2f})" if a else "-",
                  ("yes" if r["met"] else "no") if "met" in r else "-", pooled]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

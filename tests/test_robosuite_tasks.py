@@ -527,8 +527,9 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     rows = [row(0, 1000, 0.8), row(0, 2010, 1.0), row(0, 3000, 1.0),
             row(1, 1020, 1.0), row(1, 2000, 0.8), row(1, 3050, 0.9),
             row(0, 1000, 0.0, "baseline")]
-    anchors = {"CompStack-v1": (np.array([0, 10000, 20000, 30000]), np.array([0.0, 0.5, 0.95, 0.93]), None,
-                                np.array([[0, 100], [50, 100], [95, 100], [93, 100]]))}
+    # the authors' final: their last five checkpoints' mean (0.93 here), not the last one (0.90)
+    y = np.array([0.0, 0.5, 0.95, 0.93, 0.90, 0.95, 0.97, 0.90])
+    anchors = {"CompStack-v1": (np.arange(8) * 10000, y, None, np.column_stack([np.rint(100 * y), np.full(8, 100)]))}
     got = {r["method"]: r for r in study.summary(rows, anchors)}
     comp = got["compositional"]
     assert comp["seeds"] == 2 and comp["first_0.9"] == 1020 and comp["steps"] == 3050  # the slower seed's steps
@@ -536,18 +537,45 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     assert comp["authors_first_0_9"] == 20000 and comp["target_steps"] == 2000 and comp["met"] is True
     assert "met" not in got["baseline"] and got["baseline"]["first_0.9"] is None
     # the last checkpoints pooled: 10 + 9 of 20 episodes against the authors' 93 of 100
-    assert (comp["final_wins"], comp["final_episodes"], comp["authors_wins"], comp["authors_episodes"]) == (19, 20, 93, 100)
+    assert comp["authors_final"] == pytest.approx(0.93) and comp["authors_last"] == pytest.approx(0.90)
+    assert (comp["final_wins"], comp["final_episodes"], comp["authors_wins"], comp["authors_episodes"]) == (19, 20, 465, 500)
     assert comp["final_ci"] == pytest.approx(study.success_interval(19, 20)) and comp["p_below"] > 0.5
     text = study.summary_markdown(study.summary(rows, anchors))
     lo, hi = comp["final_ci"]
-    assert (f"| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 | yes | "
-            f"19/20 [{lo:.2f}, {hi:.2f}] vs 93/100 (p {comp['p_below']:.3f}) |") in text
+    assert (f"| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 (0.90) | yes | "
+            f"19/20 [{lo:.2f}, {hi:.2f}] vs 465/500 (p {comp['p_below']:.3f}) |") in text
     assert "| stack | baseline | 1 | never | - | - | 0.00 +- 0.00 (1,000) | - | - | 0/10 [0.00, 0.31] |" in text
     with pytest.raises(ConfigurationError, match="stack/compositional seed 1 at 2000 steps has no eval_episodes"):
         study.summary([{k: v for k, v in r.items() if k != "eval_episodes" or r is not rows[4]} for r in rows], anchors)
-    # a final below the authors' fails the target even when 0.9 came early
+    # a final below the authors' fails the target even when 0.9 came early; 0.92 beats their
+    # last step (0.90) but not their final (0.93)
     rows[5]["success_rate"] = 0.7
     assert study.summary(rows, anchors)[1]["met"] is False
+    rows[2]["success_rate"], rows[5]["success_rate"] = 0.94, 0.9
+    assert study.summary(rows, anchors)[1]["met"] is False
+
+
+def test_the_authors_finals_are_the_issues_numbers():
+    """The issue's finals (Stack 0.91, Nut 0.96, Can 0.98; baselines 0.33, 0.19, 0.46) are the
+    authors' 5-seed means over their last five checkpoints (``study.AUTHORS_FINAL``), from the
+    shipped curves; their last steps alone differ (0.93, 0.98, 1.00; 0.30, 0.20, 0.44)."""
+    from catmdp import plot
+    from robosuite_bridge import study
+
+    if not plot.ANCHORS_CSV.exists():
+        pytest.skip(f"no authors' curves at {plot.ANCHORS_CSV}")
+    anchors = plot.load_anchor_curves(plot.ANCHORS_CSV)
+    issue = {("stack", "compositional"): 0.91, ("nut", "compositional"): 0.96, ("can", "compositional"): 0.98,
+             ("stack", "baseline"): 0.33, ("nut", "baseline"): 0.19, ("can", "baseline"): 0.46}
+    last = {}
+    for (task, method), want in issue.items():
+        rows = [{"task": task, "method": method, "seed": 0, "train_steps": 100, "success_rate": 1.0,
+                 "eval_episodes": 10}]
+        got = study.summary(rows, anchors)[0]
+        assert round(got["authors_final"], 2) == want, (task, method)
+        assert got["authors_episodes"] == 5 * 5 * 20  # 5 checkpoints x 5 seeds x 20 episodes
+        last[task, method] = round(got["authors_last"], 2)
+    assert last != issue
 
 
 def test_success_interval_is_the_exact_binomial_one_and_p_below_is_fishers_tail():
@@ -567,9 +595,9 @@ def test_success_interval_is_the_exact_binomial_one_and_p_below_is_fishers_tail(
     assert study.success_interval(0, 0) == (0.0, 1.0)
     rows = [{"task": "can", "method": "compositional", "seed": s, "train_steps": 100, "success_rate": w / 10,
              "eval_episodes": 10} for s, w in enumerate((10, 9, 9, 10, 8))]
-    anchors = {"CompPickPlaceCan-v1": (np.array([0, 10]), np.array([0.5, 1.0]), None, np.array([[50, 100], [100, 100]]))}
+    anchors = {"CompPickPlaceCan-v1": (np.array([0, 10]), np.array([1.0, 1.0]), None, np.array([[100, 100], [100, 100]]))}
     got = study.summary(rows, anchors)[0]
-    wins, n, a_wins, a_n = 46, 50, 100, 100  # pooled: 46 + 100 of 150 won, 50 drawn for ours
+    wins, n, a_wins, a_n = 46, 50, 200, 200  # theirs pooled over both checkpoints; 46 + 200 of 250 won
     tail = stats.hypergeom.cdf(wins, n + a_n, wins + a_wins, n)
     assert (got["final_wins"], got["final_episodes"]) == (wins, n) and got["p_below"] == pytest.approx(tail)
     assert got["p_below"] < 0.05 and got["met"] is False
