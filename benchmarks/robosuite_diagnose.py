@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -46,10 +47,9 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     trace_failures,
 )
 from robosuite_bridge.study import (  # noqa: E402
-    find_lift,
     first_steps,
     greedy_chooser,
-    load_lift_samples,
+    lift_samples_for,
     sources_for,
     theorem3_text,
 )
@@ -65,6 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lift-samples", default=None, metavar="PATH",
                     help="reuse, recycle: the Lift samples (default OUT/lift/compositional/seed_K/samples.npz, as the study)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
+    ap.add_argument("--reach-speed", default=None, metavar="E1,E2",
+                    help="the runs' reach hand-speed edges, as robosuite_study.py --reach-speed (TaskSpec.reach_speed)")
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
@@ -98,7 +100,9 @@ def main(argv=None) -> int:
         ap.error(f"{a.what} needs --out (a study directory)")
     if a.lift_samples is not None and a.method == "compositional":
         ap.error("--lift-samples builds reuse's and recycle's models; with --method compositional it would be ignored")
-    phases = phases_for(a.task)
+    spec = TASKS[a.task] if a.reach_speed is None else \
+        replace(TASKS[a.task], reach_speed=tuple(float(x) for x in a.reach_speed.split(",") if x))
+    phases = phases_for(spec)
     runs = Path(a.out) / a.task / a.method
 
     def samples(seed):
@@ -110,8 +114,7 @@ def main(argv=None) -> int:
         return TaskSamples.load(path)
 
     def sources(seed):  # sources_for gives compositional {}; only reuse and recycle read Lift samples
-        lift = None if a.method == "compositional" else load_lift_samples(find_lift(a.lift_samples, a.out, seed))
-        return sources_for(a.method, a.task, lift)[0]
+        return sources_for(a.method, a.task, lift_samples_for(a.method, a.lift_samples, a.out, seed))[0]
     if a.what == "release":
         runs_data = [samples(s) for s in range(a.seed0, a.seed0 + a.seeds)]
         parts = [release_offsets(d, phases) for d in runs_data]
@@ -145,7 +148,7 @@ def main(argv=None) -> int:
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):
-            _, (pol, _) = greedy_chooser(phases, samples(seed), sources(seed), 0.95, None, TASKS[a.task].pessimism,
+            _, (pol, _) = greedy_chooser(phases, samples(seed), sources(seed), 0.95, None, spec.pessimism,
                                          report=True)
             print(f"{a.task} seed {seed}: forward-moving: {pol.forward_moving}")
             print(theorem3_text(pol))
@@ -157,7 +160,7 @@ def main(argv=None) -> int:
     env = TaskEnv(a.task, a.seed)
     try:
         rows = trace_failures(env, phases, data, a.phase % len(phases), a.episodes, at,
-                              pessimism=TASKS[a.task].pessimism, last=a.last, sources=sources(a.seed))
+                              pessimism=spec.pessimism, last=a.last, sources=sources(a.seed))
     finally:
         env.close()
     for r in rows:

@@ -88,6 +88,18 @@ def find_lift(given, out, seed: int) -> Path:
     return src
 
 
+def lift_samples_for(method: str, given, out, seed: int, log=None) -> TaskSamples | None:
+    """The Lift samples ``method`` draws on for seed K (``find_lift``); None for compositional
+    and baseline, which draw on none.  ``log``: told which file and how many samples."""
+    if method in ("compositional", "baseline"):
+        return None
+    src = find_lift(given, out, seed)
+    lift = load_lift_samples(src)
+    if log is not None:
+        log(f"[{method}/seed {seed}] reusing {len(lift)} Lift samples from {src}")
+    return lift
+
+
 def undefined(task: str, method: str) -> bool:
     """Method x task combinations the study skips: reuse off stack and can, recycle off can."""
     return method == "reuse" and task not in ("stack", "can") or method == "recycle" and task != "can"
@@ -603,10 +615,9 @@ def main(argv=None) -> int:
                 if m == "baseline" or undefined(t, m):
                     print(f"skip {t}/{m} (held-out runs the zig-zag's models of the defined methods)")
                     continue
-                lift_for = None if m == "compositional" else \
-                    (lambda s: load_lift_samples(find_lift(a.lift_samples, out, s)))
                 rows = heldout(out, t, range(a.seed0, a.seed0 + a.seeds), a.heldout, a.gamma, specs[t],
-                               placements=at, upto=a.upto, method=m, lift_for=lift_for)
+                               placements=at, upto=a.upto, method=m,
+                               lift_for=lambda s, m=m: lift_samples_for(m, a.lift_samples, out, s))
                 wins = sum(r["success_rate"] * r["eval_episodes"] for r in rows)
                 print(f"{t}/{m}: {wins:.0f}/{a.heldout * len(rows)} held-out episodes")
         return 0
@@ -623,11 +634,7 @@ def main(argv=None) -> int:
                 print(f"skip {t}/{m} (not defined)")
                 continue
             for s in range(a.seed0, a.seed0 + a.seeds):
-                lift = None
-                if m in ("reuse", "recycle"):
-                    src = find_lift(a.lift_samples, out, s)
-                    lift = load_lift_samples(src)
-                    print(f"[{t}/{m}/seed {s}] reusing {len(lift)} Lift samples from {src}")
+                lift = lift_samples_for(m, a.lift_samples, out, s, log=print)
                 run(t, m, s, a.steps, out, a.eval_every, a.eval_episodes, a.gamma, a.epsilon, lift,
                     report=not a.no_report, exploit_every=a.exploit_every, spec=specs[t])
     _outputs(out, collect(out), tasks)

@@ -1119,3 +1119,29 @@ def test_estimate_refuses_actions_outside_the_phase():
         estimate([0, 1], [2, 0], [1, 1], [0.0, 0.0], n_cells=2, n_actions=2)
     with pytest.raises(ConfigurationError, match="action -1 at cell 1"):
         estimate([0, 1], [0, -1], [1, 1], [0.0, 0.0], n_cells=2, n_actions=2)
+
+
+def test_a_reach_speed_run_is_read_back_with_its_setting_only(tmp_path, capsys):
+    """A run trained with ``reach_speed`` samples reach's ``stay``; held-out evaluation and the
+    diagnose CLI build its models with the same setting (``spec`` / ``--reach-speed``), and
+    without it the samples' ``stay`` is refused by name, not folded into another pair."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge import study
+
+    slow = replace(TASKS["stack"], reach_speed=(0.06,))
+    study.run("stack", "compositional", 0, 300, tmp_path, 300, 1, env=FakeStack(), log=lambda *_: None, spec=slow)
+    data = TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz")
+    assert (data.action[data.phase == 0] == 12).any()  # reach's 13th action, stay
+    rows = study.heldout(tmp_path, "stack", [0], 2, spec=slow, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
+    assert len(rows) == 1 and (tmp_path / "stack" / "compositional" / "heldout_reach0.06.csv").exists()
+    with pytest.raises(ConfigurationError, match="action 12 at cell"):
+        study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None)
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    args = ["theorem3", "--out", str(tmp_path), "--task", "stack", "--seeds", "1"]
+    _, (pol, _) = study.greedy_chooser(phases_for(slow), data, {}, 0.95, None, slow.pessimism, report=True)
+    assert main(args + ["--reach-speed", "0.06"]) == 0
+    assert capsys.readouterr().out == f"stack seed 0: forward-moving: {pol.forward_moving}\n{study.theorem3_text(pol)}\n"
+    with pytest.raises(ConfigurationError, match="outside 0..11"):
+        main(args)
