@@ -26,8 +26,8 @@ ANCHORS_CSV = Path(os.environ.get(
     "CATMDP_ANCHORS",
     Path(__file__).resolve().parents[2] / "shared" / "anchors" / "composex_eval_curves.csv"))
 """The authors' published evaluation curves: ``../shared/anchors`` beside the repository,
-or the file named by the environment variable CATMDP_ANCHORS."""
-"""The authors' evaluation curves (columns run, seed_run, env_step, success_rate, episodes)."""
+or the file named by the environment variable CATMDP_ANCHORS (columns run, seed_run, env_step,
+success_rate, and optionally episodes)."""
 
 _PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
             "#7f7f7f", "#bcbd22", "#17becf"]
