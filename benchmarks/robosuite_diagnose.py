@@ -47,6 +47,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     trace_failures,
 )
 from robosuite_bridge.study import (  # noqa: E402
+    bin_edges,
     first_steps,
     greedy_chooser,
     lift_samples_for,
@@ -65,7 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lift-samples", default=None, metavar="PATH",
                     help="reuse, recycle: the Lift samples (default OUT/lift/compositional/seed_K/samples.npz, as the study)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
-    ap.add_argument("--reach-speed", default=None, metavar="E1,E2",
+    ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
                     help="the runs' reach hand-speed edges, as robosuite_study.py --reach-speed (TaskSpec.reach_speed)")
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
     if a.lift_samples is not None and a.method == "compositional":
         ap.error("--lift-samples builds reuse's and recycle's models; with --method compositional it would be ignored")
     spec = TASKS[a.task] if a.reach_speed is None else \
-        replace(TASKS[a.task], reach_speed=tuple(float(x) for x in a.reach_speed.split(",") if x))
+        replace(TASKS[a.task], reach_speed=a.reach_speed)
     phases = phases_for(spec)
     runs = Path(a.out) / a.task / a.method
 

@@ -100,6 +100,15 @@ def lift_samples_for(method: str, given, out, seed: int, log=None) -> TaskSample
     return lift
 
 
+def bin_edges(text: str) -> tuple[float, ...]:
+    """An argparse ``type``: comma-separated bin edges (``--reach-speed 0.03,0.1``); argparse
+    turns its error into the usage error "invalid bin_edges value: '...'"."""
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigurationError(f"bin edges must be comma-separated numbers, got {text!r}") from None
+
+
 def undefined(task: str, method: str) -> bool:
     """Method x task combinations the study skips: reuse off stack and can, recycle off can."""
     return method == "reuse" and task not in ("stack", "can") or method == "recycle" and task != "can"
@@ -570,7 +579,7 @@ def main(argv=None) -> int:
                     help="override the evaluation models' 'no effect' pseudo-samples per pair (TaskSpec.eval_stay)")
     ap.add_argument("--stay-phases", default=None, metavar="P,Q",
                     help="override the phases that get them (TaskSpec.eval_stay_phases; 'all': every phase)")
-    ap.add_argument("--reach-speed", default=None, metavar="E1,E2",
+    ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
                     help="override reach's hand-speed edges (m/s; TaskSpec.reach_speed); train and evaluate with the same")
     ap.add_argument("--frontier", choices=("on", "off"), default=None,
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
@@ -599,7 +608,7 @@ def main(argv=None) -> int:
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
     if a.reach_speed is not None:
-        over["reach_speed"] = tuple(float(x) for x in a.reach_speed.split(",") if x)
+        over["reach_speed"] = a.reach_speed
     if a.stay_phases is not None:  # "all": None, every phase
         over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}

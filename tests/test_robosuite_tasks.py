@@ -1145,3 +1145,8 @@ def test_a_reach_speed_run_is_read_back_with_its_setting_only(tmp_path, capsys):
     assert capsys.readouterr().out == f"stack seed 0: forward-moving: {pol.forward_moving}\n{study.theorem3_text(pol)}\n"
     with pytest.raises(ConfigurationError, match="outside 0..11"):
         main(args)
+    with pytest.raises(SystemExit):  # not numbers: argparse's usage error, not a ValueError inside
+        main(args + ["--reach-speed", "0.03,fast"])
+    assert "invalid bin_edges value: '0.03,fast'" in capsys.readouterr().err
+    with pytest.raises(ConfigurationError, match="reach_speed must be increasing"):
+        main(args + ["--reach-speed", "0.1,0.03"])
