@@ -364,6 +364,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
+        ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"
@@ -581,6 +582,9 @@ def main(argv=None) -> int:
                     help="override the phases that get them (TaskSpec.eval_stay_phases; 'all': every phase)")
     ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
                     help="override reach's hand-speed edges (m/s; TaskSpec.reach_speed); train and evaluate with the same")
+    ap.add_argument("--lift-brake", type=float, default=None, metavar="SPEED",
+                    help="brake a hand arriving at the lift at or above SPEED m/s xy (TaskSpec.lift_brake; 0: off); "
+                         "train and evaluate with the same")
     ap.add_argument("--frontier", choices=("on", "off"), default=None,
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
     ap.add_argument("--heldout", type=int, default=0, metavar="N",
@@ -605,7 +609,7 @@ def main(argv=None) -> int:
             raise ConfigurationError(f"unknown task {t!r} (one of {sorted(TASKS)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
+    over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay), ("lift_brake", a.lift_brake),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
     if a.reach_speed is not None:
         over["reach_speed"] = a.reach_speed

@@ -34,7 +34,7 @@ import numpy as np
 
 from catmdp.errors import ConfigurationError
 
-from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W
+from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W, hand_speed
 from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
@@ -82,6 +82,9 @@ class TaskSpec:
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
+    lift_brake: float = 0.0
+    """> 0: the lift brakes a hand that arrives at or above this xy speed (m/s; ``LiftPhase.brake_speed``)
+    with robosuite OSC's zero command before the lift's policy acts.  0: no brake."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -112,6 +115,8 @@ class TaskSpec:
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
             raise ConfigurationError(f"task {self.name!r}: reach_speed must be increasing positive edges (m/s), "
                                      f"got {self.reach_speed!r}")
+        if not 0.0 <= self.lift_brake < 1.0:
+            raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -154,7 +159,8 @@ def handle_turn(handle_yaw, limit: float, gain: float = 0.5) -> float:
 # ------------------------------------------------------------- phases
 class _Phase:
     """Common interface: cells(F), n_cells, n_actions, command(a, F, ctx), reward(F, F2, succ2),
-    goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx), horizon,
+    goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx),
+    executed(a, F, ctx) (the action sent and recorded for the chosen a), horizon,
     task_reward (the bonus its reward pays on its goal), done_cell (the absorbing cell that
     successful transitions enter, or None), hold_yaw (``TaskEnv.step``'s yaw servo off)."""
 
@@ -167,6 +173,9 @@ class _Phase:
 
     def start(self, F, ctx) -> None:
         pass
+
+    def executed(self, a: int, F, ctx) -> int:
+        return a
 
 
 @dataclass(frozen=True)
@@ -230,6 +239,13 @@ class LiftPhase(_Phase):
     xy_abort: float = 0.03
     last: bool = False
     """Lift is the last phase (task Lift): its goal is robosuite's success."""
+    brake_speed: float = 0.0
+    """> 0: while the hand's xy speed is at or above this at the lift's start (at most
+    ``brake_steps`` steps), ``hold0/open`` is executed and recorded whatever the policy chose,
+    its hold point the hand itself: robosuite OSC's zero command, which damps the hand; the
+    hold point is then where it stopped.  Can's training lifts lost the can within 6 steps
+    0.9% of the time from below 0.03 m/s, 5.6-12.3% from above 0.06 (docs, round 20)."""
+    brake_steps: int = 4
     name: str = "lift"
 
     grid = property(lambda s: s.d.grid)
@@ -242,6 +258,19 @@ class LiftPhase(_Phase):
 
     def start(self, F, ctx):
         ctx["hold_xy"] = np.asarray(F)[0:2].copy()
+        ctx["braked"] = 0 if self.brake_speed > 0 else None
+
+    def executed(self, a, F, ctx):
+        """``hold0/open`` at the hand while braking (``brake_speed``), else a."""
+        k = ctx.get("braked")
+        if k is None:
+            return a
+        ctx["hold_xy"] = np.asarray(F)[0:2].copy()
+        if k < self.brake_steps and hand_speed(F, 2, "brake_speed")[0] >= self.brake_speed:
+            ctx["braked"] = k + 1
+            return self.d.z_moves.index(0.0) * len(self.d.grip_moves) + self.d.grip_moves.index(-1.0)
+        ctx["braked"] = None
+        return a
 
     def command(self, a, F, ctx):
         return self.d.command(a, F, ctx.get("hold_xy"))
@@ -568,7 +597,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   LiftDiscretizer().edges_zo, raise_height=h,
                                                   # Can: a hand still moving pushes the can (fix 17)
                                                   xy_speed_edges=(0.06,) if spec.name == "can" else ()),
-                                 last=(i == len(spec.phases) - 1),
+                                 last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:
                                  # 106 of 114 lift failures at the horizon; measured, see docs)
@@ -887,7 +916,7 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
             reason = f"{ph.name}_abort"
             break
         cell = int(ph.cells(F)[0])
-        a = int(choose(i, cell))
+        a = ph.executed(int(choose(i, cell)), F, ctx)
         send_command(env, ph.command(a, F, ctx), ph.hold_yaw)
         steps += 1
         t += 1

@@ -1150,3 +1150,80 @@ def test_a_reach_speed_run_is_read_back_with_its_setting_only(tmp_path, capsys):
     assert "invalid bin_edges value: '0.03,fast'" in capsys.readouterr().err
     with pytest.raises(ConfigurationError, match="reach_speed must be increasing"):
         main(args + ["--reach-speed", "0.1,0.03"])
+
+
+class FakeMoving(FakeStack):
+    """FakeStack with the hand's velocity: the last command's move per 0.05 s step."""
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self.v = np.zeros(3)
+
+    def step(self, a):
+        before = self.hand.copy()
+        super().step(a)
+        self.v = (self.hand - before) / 0.05
+
+    def feature_vector(self):
+        F = super().feature_vector()
+        F[9:12] = self.v
+        return F
+
+
+def test_the_lift_brake_executes_and_records_hold_open_at_the_hand():
+    """``TaskSpec.lift_brake``: while the hand's xy speed is at or above it at the lift's start
+    (at most ``brake_steps`` steps), the lift executes and records ``hold0/open`` with its hold
+    point at the hand (OSC's zero command), then the policy's actions, held where it stopped."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    lift = phases_for(replace(can, lift_brake=0.03))[1]
+    assert lift.brake_speed == 0.03 and phases_for(can)[1].brake_speed == 0.0
+    hold_open = 2
+    assert lift.action_name(hold_open) == "hold0/open" and lift.action_name(1) == "up1/close"
+    fast, slow = fv([0.01, 0, TABLE + 0.02], [0, 0, TABLE + 0.02]), fv([0.012, 0, TABLE + 0.02], [0, 0, TABLE + 0.02])
+    fast[9:12] = (0.03, 0.0, -0.2)  # xy 0.03 m/s: braked (z speed does not count)
+    slow[9:12] = (0.02, 0.02, -0.2)  # xy 0.028
+    ctx: dict = {}
+    lift.start(fast, ctx)
+    for _ in range(lift.brake_steps):
+        assert lift.executed(1, fast, ctx) == hold_open
+        assert lift.command(hold_open, fast, ctx).tolist() == [0.0, 0.0, 0.0, -1.0]
+    assert lift.executed(1, fast, ctx) == 1  # at most brake_steps steps
+    ctx = {}
+    lift.start(fast, ctx)
+    assert lift.executed(1, fast, ctx) == hold_open and lift.executed(1, slow, ctx) == 1
+    assert ctx["hold_xy"].tolist() == slow[0:2].tolist()  # held where it stopped
+    assert lift.executed(1, fast, ctx) == 1  # braked once, at the start only
+    off, ctx = phases_for(can)[1], {}
+    off.start(fast, ctx)
+    assert off.executed(1, fast, ctx) == 1 and ctx["hold_xy"].tolist() == fast[0:2].tolist()
+    assert heldout_name("can", replace(can, lift_brake=0.03)) == "heldout_brake0.03.csv"
+    for bad in (-0.01, 1.0):
+        with pytest.raises(ConfigurationError, match="lift_brake"):
+            replace(can, lift_brake=bad)
+
+
+def test_an_episode_records_the_braked_action_it_sent():
+    """``run_task_episode`` sends and records ``executed``'s action: with the brake the lift's
+    first rows from a fast start are ``hold0/open`` whatever the chooser said, without it never."""
+    env = FakeMoving()
+    moves = phases_for("stack")[0].d.moves
+
+    def choose(i, cell):  # reach: the move towards the grasp point, z first (it arrives moving in xy); lift: up1/close
+        d = env.obj - env.hand
+        d[:2] *= 0.2 if abs(d[2]) > 0.005 else 1.0
+        return 1 if i == 1 else int(np.argmax(moves[:, :3] @ d))
+
+    for brake in (0.03, 0.0):
+        phases = phases_for(replace(TASKS["stack"], lift_brake=brake))
+        braked = lifts = 0
+        for k in range(8):
+            s, *_ = run_task_episode(env, phases, choose, [3, k])
+            rows = np.flatnonzero(s.phase == 1)
+            lifts += len(rows) > 0
+            fast = np.cumprod(np.linalg.norm(s.F[rows, 9:11], axis=1) >= 0.03).astype(bool)
+            fast[phases[1].brake_steps:] = False
+            assert s.action[rows].tolist() == np.where(fast & (brake > 0), 2, 1).tolist()
+            braked += int(fast.sum())
+        assert lifts == 8 and braked > 0  # every reach arrives, some of them moving
