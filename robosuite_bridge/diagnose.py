@@ -124,7 +124,7 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
     index = est.pair_index()
     choose, (pol, _) = greedy_chooser(phases, data, sources, gamma, None, pessimism)
-    steps: list[str] = []
+    steps: list[tuple[np.ndarray, np.ndarray, int, int]] = []
     release: dict = {}
 
     def logged(i, c):
@@ -135,20 +135,25 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
             if still[a] and not release:
                 release.update(offset=off, yaw=getattr(env, "yaw_error", lambda: None)(),
                                tilt=getattr(env, "tilt", lambda: None)())
-            k = index.get((c, a))
-            steps.append(f"obj-goal {np.round(off, 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
-                         f"w {F[W]:.3f} cmd {F[CMD]:.2f} cell {c} {P.action_name(a)} "
-                         f"n={0 if k is None else est.n[k]} stay={0.0 if k is None else stay[k]:.2f} "
-                         f"V={pol.values[i][c]:.2f}")
+            steps.append((off, F, c, a))
         return a
+
+    def line(off, F, c, a, sent):  # the pair sent (``executed``: Can's lift brake), and what was chosen if not it
+        k = index.get((c, sent))
+        return (f"obj-goal {np.round(off, 3)} hand-obj {np.round(F[HAND] - F[OBJ], 3)} "
+                f"w {F[W]:.3f} cmd {F[CMD]:.2f} cell {c} {P.action_name(sent)}"
+                f"{'' if sent == a else f' (chose {P.action_name(a)})'} "
+                f"n={0 if k is None else est.n[k]} stay={0.0 if k is None else stay[k]:.2f} "
+                f"V={pol.values[phase][c]:.2f}")
 
     out = []
     for j in range(n_eps):
         steps.clear()
         release.clear()
-        _, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j], record=False)
+        s, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j])
+        sent = s.action[s.phase == phase]
         out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st, "release": dict(release) or None,
-                    "trace": [] if ok else steps[max(len(steps) - last, 0):]})
+                    "trace": [] if ok else [line(*x, int(e)) for x, e in zip(steps, sent)][max(len(steps) - last, 0):]})
     return out
 
 

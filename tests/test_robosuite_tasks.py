@@ -1227,3 +1227,27 @@ def test_an_episode_records_the_braked_action_it_sent():
             assert s.action[rows].tolist() == np.where(fast & (brake > 0), 2, 1).tolist()
             braked += int(fast.sum())
         assert lifts == 8 and braked > 0  # every reach arrives, some of them moving
+
+
+def test_trace_prints_the_braked_action_sent_and_the_one_chosen(tmp_path):
+    """``trace_failures`` prints the pair each step sent (``executed``), and what the policy
+    chose where the brake overrode it: the first ``brake_steps`` lift steps of a hand that
+    always reads 0.05 m/s in x."""
+    from robosuite_bridge import study
+    from robosuite_bridge.diagnose import trace_failures
+
+    class FakeFast(FakeStack):
+        def feature_vector(self):
+            F = super().feature_vector()
+            F[9] = 0.05
+            return F
+
+    study.run("stack", "compositional", 0, 200, tmp_path, 200, 1, env=FakeStack(), log=lambda *_: None)
+    data = TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz")
+    phases = phases_for(replace(TASKS["stack"], lift_brake=0.03))
+    rows = [r for r in trace_failures(FakeFast(), phases, data, 1, 3, (0, 1_000_000), last=50) if r["trace"]]
+    assert rows, "the 200-step model should fail in the lift (else nothing is traced)"
+    for r in rows:
+        sent = [line.split(" cell ")[1].split()[1] for line in r["trace"]]
+        assert sent[:phases[1].brake_steps] == ["hold0/open"] * phases[1].brake_steps
+        assert all(("(chose " in line) == (k < phases[1].brake_steps) for k, line in enumerate(r["trace"]))
