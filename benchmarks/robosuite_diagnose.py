@@ -68,6 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
                     help="the runs' reach hand-speed edges, as robosuite_study.py --reach-speed (TaskSpec.reach_speed)")
+    ap.add_argument("--transport-y", type=bin_edges, default=None, metavar="E1,E2",
+                    help="the runs' transport y edges, as robosuite_study.py --transport-y (TaskSpec.transport_y)")
     ap.add_argument("--lift-brake", type=float, default=None, metavar="SPEED",
                     help="trace: the runs' lift brake, as robosuite_study.py --lift-brake (TaskSpec.lift_brake)")
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
@@ -103,8 +105,8 @@ def main(argv=None) -> int:
         ap.error(f"{a.what} needs --out (a study directory)")
     if a.lift_samples is not None and a.method == "compositional":
         ap.error("--lift-samples builds reuse's and recycle's models; with --method compositional it would be ignored")
-    spec = replace(TASKS[a.task], **{k: v for k, v in (("reach_speed", a.reach_speed), ("lift_brake", a.lift_brake))
-                                     if v is not None})
+    over = (("reach_speed", a.reach_speed), ("lift_brake", a.lift_brake), ("transport_y", a.transport_y))
+    spec = replace(TASKS[a.task], **{k: v for k, v in over if v is not None})
     phases = phases_for(spec)
     runs = Path(a.out) / a.task / a.method
 

@@ -365,6 +365,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
+        (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"
@@ -582,6 +583,8 @@ def main(argv=None) -> int:
                     help="override the phases that get them (TaskSpec.eval_stay_phases; 'all': every phase)")
     ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
                     help="override reach's hand-speed edges (m/s; TaskSpec.reach_speed); train and evaluate with the same")
+    ap.add_argument("--transport-y", type=bin_edges, default=None, metavar="E1,E2",
+                    help="Can: transport's y edges (m; TaskSpec.transport_y, containing 0.03); train and evaluate with the same")
     ap.add_argument("--lift-brake", type=float, default=None, metavar="SPEED",
                     help="brake a hand arriving at the lift at or above SPEED m/s xy (TaskSpec.lift_brake; 0: off); "
                          "train and evaluate with the same")
@@ -611,8 +614,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay), ("lift_brake", a.lift_brake),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
-    if a.reach_speed is not None:
-        over["reach_speed"] = a.reach_speed
+    for k in ("reach_speed", "transport_y"):
+        if getattr(a, k) is not None:
+            over[k] = getattr(a, k)
     if a.stay_phases is not None:  # "all": None, every phase
         over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}

@@ -82,6 +82,9 @@ class TaskSpec:
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
+    transport_y: tuple[float, ...] = ()
+    """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
+    () : the default 10 cm bins."""
     lift_brake: float = 0.0
     """> 0: the lift brakes a hand that arrives at or above this xy speed (m/s; ``LiftPhase.brake_speed``)
     with robosuite OSC's zero command before the lift's policy acts.  0: no brake."""
@@ -115,6 +118,8 @@ class TaskSpec:
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
             raise ConfigurationError(f"task {self.name!r}: reach_speed must be increasing positive edges (m/s), "
                                      f"got {self.reach_speed!r}")
+        if self.transport_y and "transport" not in self.phases:
+            raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
         if self.turn_handle > 0 and not self.servo_yaw:
@@ -333,6 +338,11 @@ class TransportDiscretizer(_Phase):
     drop_dist: float = 0.06
     horizon: int = 30
     name: str = "transport"
+
+    def __post_init__(self):
+        if list(self.edges_y) != sorted(set(self.edges_y)) or self.cross_y not in self.edges_y:
+            raise ConfigurationError(f"transport's y edges must increase and contain cross_y {self.cross_y:g} "
+                                     f"(crossed is then a union of cells), got {self.edges_y!r}")
 
     @property
     def grid(self):
@@ -603,7 +613,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                  # 106 of 114 lift failures at the horizon; measured, see docs)
                                  horizon=40 if spec.name == "can" else 25))
         elif p == "transport":
-            out.append(TransportDiscretizer())
+            out.append(TransportDiscretizer(edges_y=spec.transport_y) if spec.transport_y else TransportDiscretizer())
         elif p == "place":
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
             # ~0.37 m short of it: release prior box 6 cm.  Can and Nut carry ~0.35 m: with

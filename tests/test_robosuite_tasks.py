@@ -1251,3 +1251,27 @@ def test_trace_prints_the_braked_action_sent_and_the_one_chosen(tmp_path):
         sent = [line.split(" cell ")[1].split()[1] for line in r["trace"]]
         assert sent[:phases[1].brake_steps] == ["hold0/open"] * phases[1].brake_steps
         assert all(("(chose " in line) == (k < phases[1].brake_steps) for k, line in enumerate(r["trace"]))
+
+
+def test_transport_y_edges_are_an_option_of_can_that_keeps_crossed_a_union_of_cells():
+    """``TaskSpec.transport_y``: Can's transport gets those y edges (3 cm bins: a +y step leaves
+    its cell, so the model sees the progress a 10 cm bin hid); ``crossed`` stays the union of the
+    cells above ``cross_y``, which must be an edge; a task without transport refuses the option."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    edges = tuple(round(-0.30 + 0.03 * k, 2) for k in range(12))
+    fine, coarse = phases_for(replace(can, transport_y=edges))[2], phases_for(can)[2]
+    assert fine.edges_y == edges and coarse.edges_y == TransportDiscretizer().edges_y
+    assert fine.n_cells == 4 * 13 * 6 and fine.n_actions == coarse.n_actions
+    term = set(fine.terminal_cells())
+    for y in np.linspace(-0.35, 0.1, 91):
+        F = fv([0.05, y, 1.0], [0.05, y, 1.0])
+        assert bool(fine.goal(F)[0]) == (y > 0.03) == (int(fine.cells(F)[0]) in term)
+    a, b = fv([0.05, -0.29, 1.02], [0.05, -0.29, 1.02]), fv([0.05, -0.26, 1.02], [0.05, -0.26, 1.02])
+    assert fine.cells(a)[0] != fine.cells(b)[0] and coarse.cells(a)[0] == coarse.cells(b)[0]
+    assert heldout_name("can", replace(can, transport_y=(-0.1, 0.03))) == "heldout_ty-0.1-0.03.csv"
+    with pytest.raises(ConfigurationError, match="contain cross_y 0.03"):
+        phases_for(replace(can, transport_y=(-0.1, 0.0)))
+    with pytest.raises(ConfigurationError, match="no transport phase"):
+        replace(TASKS["stack"], transport_y=edges)
