@@ -84,10 +84,13 @@ class TaskSpec:
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
-    () : the default 10 cm bins."""
+    () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
+    round 21)."""
     lift_brake: float = 0.0
-    """> 0: the lift brakes a hand that arrives at or above this xy speed (m/s; ``LiftPhase.brake_speed``)
-    with robosuite OSC's zero command before the lift's policy acts.  0: no brake."""
+    """> 0: the zig-zag's lift brakes a hand that arrives at or above this xy speed (m/s;
+    ``LiftPhase.brake_speed``) with robosuite OSC's zero command before its policy acts (the
+    baseline's monolithic MDP has no lift start and is not braked).  0, the default: on fix 27's
+    Can models at 0.03 own + held-out episodes fell from 142 to 138 of 150 (docs, round 21)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
