@@ -47,10 +47,11 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     trace_failures,
 )
 from robosuite_bridge.study import (  # noqa: E402
-    bin_edges,
+    add_phase_options,
     first_steps,
     greedy_chooser,
     lift_samples_for,
+    phase_overrides,
     sources_for,
     theorem3_text,
 )
@@ -66,12 +67,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lift-samples", default=None, metavar="PATH",
                     help="reuse, recycle: the Lift samples (default OUT/lift/compositional/seed_K/samples.npz, as the study)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
-    ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
-                    help="the runs' reach hand-speed edges, as robosuite_study.py --reach-speed (TaskSpec.reach_speed)")
-    ap.add_argument("--transport-y", type=bin_edges, default=None, metavar="E1,E2",
-                    help="the runs' transport y edges, as robosuite_study.py --transport-y (TaskSpec.transport_y)")
-    ap.add_argument("--lift-brake", type=float, default=None, metavar="SPEED",
-                    help="trace: the runs' lift brake, as robosuite_study.py --lift-brake (TaskSpec.lift_brake)")
+    add_phase_options(ap)  # the runs' settings, as robosuite_study.py's
     ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
@@ -105,8 +101,7 @@ def main(argv=None) -> int:
         ap.error(f"{a.what} needs --out (a study directory)")
     if a.lift_samples is not None and a.method == "compositional":
         ap.error("--lift-samples builds reuse's and recycle's models; with --method compositional it would be ignored")
-    over = (("reach_speed", a.reach_speed), ("lift_brake", a.lift_brake), ("transport_y", a.transport_y))
-    spec = replace(TASKS[a.task], **{k: v for k, v in over if v is not None})
+    spec = replace(TASKS[a.task], **phase_overrides(a))
     phases = phases_for(spec)
     runs = Path(a.out) / a.task / a.method
 

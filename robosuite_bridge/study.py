@@ -109,6 +109,26 @@ def bin_edges(text: str) -> tuple[float, ...]:
         raise ConfigurationError(f"bin edges must be comma-separated numbers, got {text!r}") from None
 
 
+PHASE_OPTIONS = (
+    ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
+    ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
+    ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
+)
+"""The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
+
+
+def add_phase_options(ap) -> None:
+    """``PHASE_OPTIONS`` on an argparse parser: a run made with one must be read with it too."""
+    for flag, name, typ, metavar, text in PHASE_OPTIONS:
+        ap.add_argument(flag, type=typ, default=None, metavar=metavar,
+                        help=f"{text}; TaskSpec.{name}: train, evaluate and diagnose a run with the same")
+
+
+def phase_overrides(a) -> dict:
+    """The ``TaskSpec`` fields that ``add_phase_options``'s parsed options ``a`` set."""
+    return {f: getattr(a, f) for _, f, *_ in PHASE_OPTIONS if getattr(a, f) is not None}
+
+
 def undefined(task: str, method: str) -> bool:
     """Method x task combinations the study skips: reuse off stack and can, recycle off can."""
     return method == "reuse" and task not in ("stack", "can") or method == "recycle" and task != "can"
@@ -581,13 +601,7 @@ def main(argv=None) -> int:
                     help="override the evaluation models' 'no effect' pseudo-samples per pair (TaskSpec.eval_stay)")
     ap.add_argument("--stay-phases", default=None, metavar="P,Q",
                     help="override the phases that get them (TaskSpec.eval_stay_phases; 'all': every phase)")
-    ap.add_argument("--reach-speed", type=bin_edges, default=None, metavar="E1,E2",
-                    help="override reach's hand-speed edges (m/s; TaskSpec.reach_speed); train and evaluate with the same")
-    ap.add_argument("--transport-y", type=bin_edges, default=None, metavar="E1,E2",
-                    help="Can: transport's y edges (m; TaskSpec.transport_y, containing 0.03); train and evaluate with the same")
-    ap.add_argument("--lift-brake", type=float, default=None, metavar="SPEED",
-                    help="brake a hand arriving at the lift at or above SPEED m/s xy (TaskSpec.lift_brake; 0: off); "
-                         "train and evaluate with the same")
+    add_phase_options(ap)
     ap.add_argument("--frontier", choices=("on", "off"), default=None,
                     help="override the tasks' frontier rule for exploit episodes (TaskSpec.frontier; ablations)")
     ap.add_argument("--heldout", type=int, default=0, metavar="N",
@@ -612,11 +626,9 @@ def main(argv=None) -> int:
             raise ConfigurationError(f"unknown task {t!r} (one of {sorted(TASKS)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay), ("lift_brake", a.lift_brake),
+    over = {k: v for k, v in (("eval_pessimism", a.pessimism), ("eval_stay", a.stay),
                               ("frontier", None if a.frontier is None else a.frontier == "on")) if v is not None}
-    for k in ("reach_speed", "transport_y"):
-        if getattr(a, k) is not None:
-            over[k] = getattr(a, k)
+    over.update(phase_overrides(a))
     if a.stay_phases is not None:  # "all": None, every phase
         over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}
