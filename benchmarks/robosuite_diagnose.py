@@ -13,6 +13,10 @@
     # angle x j on placement [S, B + j]: success by release height and distance from the axis
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py drop --task nut \
         --dz=-0.03,-0.01,0,0.02 --radii 0,0.005,0.01 --episodes 12 [--placements 7,2000000] [--open task]
+    # no run: a scripted grasp at grasp point + (dx, 0, dz), the hand at rest --rest steps before
+    # it closes: how many objects are raised and held, by offset
+    /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py grasp --task can \
+        --dx=-0.01,-0.005,0,0.005,0.01 --dz 0,0.01 --episodes 10 [--rest 3]
 
     # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
     # last checkpoint unless --no-report), for runs made with --no-report
@@ -21,8 +25,8 @@
     # object early (the lift's abort within --early steps)
     python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 [--rows speed=0.03,0.06] [--cols dz=0,0.005]
 
-``release``, ``theorem3`` and ``lift`` read samples only (no simulator); ``trace`` and ``drop`` run
-robosuite.
+``release``, ``theorem3`` and ``lift`` read samples only (no simulator); ``trace``, ``drop`` and
+``grasp`` run robosuite.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     release_ends,
     release_offsets,
     release_table,
+    scripted_grasp,
     scripted_release,
     trace_failures,
 )
@@ -60,7 +65,7 @@ from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace", "drop", "theorem3", "lift"))
+    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "theorem3", "lift"))
     ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -81,7 +86,10 @@ def main(argv=None) -> int:
     ap.add_argument("--radii", default=None, metavar="R1,R2,...",
                     help="release: interior xy radius edges in m (default 0.003,0.005,0.0075,0.01,0.015,0.02,0.05); "
                          "drop: the release's distances from the goal axis (default 0)")
-    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal (m; negative first: --dz=-0.01,0)")
+    ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal; grasp: the "
+                    "hand's height over the grasp point (m; negative first: --dz=-0.01,0)")
+    ap.add_argument("--dx", default="0", metavar="X1,X2,...", help="grasp: the hand's x offset from the grasp point (m)")
+    ap.add_argument("--rest", type=int, default=0, help="grasp: OSC zero-command steps between arriving and closing")
     ap.add_argument("--rows", default="speed=0.03,0.06", metavar="Q=E1,E2,...",
                     help="lift: the table's rows, a quantity at the lift's start (speed: the hand's xy speed, m/s; "
                          "dx, dy, dz: the hand's offset to the grasp point, m) and its interior bin edges")
@@ -95,8 +103,8 @@ def main(argv=None) -> int:
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
                          "object's dz to the goal after their last place step")
     a = ap.parse_args(argv)
-    if a.what == "drop":
-        return drop(a)
+    if a.what in ("drop", "grasp"):
+        return (drop if a.what == "drop" else grasp)(a)
     if a.out is None:
         ap.error(f"{a.what} needs --out (a study directory)")
     if a.lift_samples is not None and a.method == "compositional":
@@ -191,6 +199,27 @@ def drop(a) -> int:
                                        place=place)["success"]
                       for j in range(a.episodes)]
                 print(f"dz {1000 * dz:+.0f} mm, r {1000 * r:.0f} mm: {sum(ok)}/{len(ok)} placed", flush=True)
+    finally:
+        env.close()
+    return 0
+
+
+def grasp(a) -> int:
+    """The ``grasp`` command: ``scripted_grasp`` at grasp point + (dx, 0, dz) over the grid of
+    --dx x --dz, raised (the lift's goal) and kept (not its abort) counted."""
+    from robosuite_bridge.tasks import TaskEnv
+
+    at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
+    env = TaskEnv(a.task, 0)
+    lift = phases_for(a.task)[1]
+    try:
+        for dz in (float(x) for x in a.dz.split(",")):
+            for dx in (float(x) for x in a.dx.split(",")):
+                F = np.array([scripted_grasp(env, [at[0], at[1] + j], 0.20, (dx, 0.0, dz), a.rest)
+                              for j in range(a.episodes)])
+                ok = lift.goal(F) & ~lift.lost(F)
+                print(f"dx {1000 * dx:+.0f} mm, dz {1000 * dz:+.0f} mm: {int(ok.sum())}/{len(ok)} raised and held",
+                      flush=True)
     finally:
         env.close()
     return 0

@@ -171,12 +171,16 @@ def _servo(env, target, grip: float, steps: int, tol: float = 0.002) -> np.ndarr
     return F
 
 
-def scripted_grasp(env, placement, carry: float = 0.15) -> np.ndarray:
+def scripted_grasp(env, placement, carry: float = 0.15, offset=(0.0, 0.0, 0.0), rest: int = 0) -> np.ndarray:
     """A scripted grasp, no model: after ``env.reset(placement)`` the hand goes 6 cm over the
-    grasp point, down onto it, closes (8 steps) and rises ``carry``; returns the features."""
+    grasp point + ``offset``, down onto it, waits ``rest`` steps (OSC's zero command), closes
+    (8 steps) and rises ``carry``; returns the features."""
     env.reset(placement)
-    _servo(env, lambda F: F[OBJ] + (0.0, 0.0, 0.06), -1.0, 25)
-    _servo(env, lambda F: F[OBJ], -1.0, 15)
+    off = np.asarray(offset, dtype=np.float64)
+    _servo(env, lambda F: F[OBJ] + off + (0.0, 0.0, 0.06), -1.0, 25)
+    _servo(env, lambda F: F[OBJ] + off, -1.0, 15)
+    for _ in range(rest):
+        env.step(np.array([0.0, 0.0, 0.0, -1.0]))
     for _ in range(8):
         env.step(np.array([0.0, 0.0, 0.0, 1.0]))
     top = env.feature_vector()[HAND] + (0.0, 0.0, carry)

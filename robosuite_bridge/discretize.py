@@ -251,6 +251,17 @@ class LiftDiscretizer:
     reach still moving closes its fingers off the can (lift phases of round 6's 5 runs
     starting below 0.06 m/s aborted 5-6% of the time, above it 10-22%); with the axis the
     model values the two starts apart (docs/robosuite_study.md, fix 17)."""
+    close_in_place: float | None = None
+    """A close action's z move is sent as 0 while the gripper's accumulated command is below
+    this (an edge of ``edges_cmd``, so the rule is a function of the cell and the action): the
+    fingers close in place before the hand moves.  None: off.  Can, scripted from the grasp
+    point (docs, round 22): ``up1/close`` from the open grip lost the can in every trial, the
+    fingers closing in place for 3 steps first in almost none."""
+
+    def __post_init__(self):
+        if self.close_in_place is not None and not (self.use_grip_cmd and self.close_in_place in self.edges_cmd):
+            raise ConfigurationError(f"close_in_place {self.close_in_place!r} must be one of the command edges "
+                                     f"{self.edges_cmd} (with use_grip_cmd), so that the rule is a function of the cell")
 
     @property
     def grid(self) -> Grid:
@@ -280,10 +291,16 @@ class LiftDiscretizer:
         return f"{'up' if z > 0 else 'down' if z < 0 else 'hold'}{abs(z):g}/{'close' if g > 0 else 'open'}"
 
     def command(self, a: int, F=None, hold_xy=None) -> np.ndarray:
-        """The robosuite action: z move and gripper of action a; x, y held (see
-        ``xy_hold_gain``; needs the current features F and the hold point)."""
+        """The robosuite action: z move and gripper of action a (z 0 for a close while the grip
+        is open, ``close_in_place``); x, y held (see ``xy_hold_gain``; needs the current
+        features F and the hold point)."""
         z, g = self._split(int(a))
         cmd = np.array([0.0, 0.0, z, g])
+        if self.close_in_place is not None and g > 0:
+            if F is None:
+                raise ConfigurationError("close_in_place needs the current features F to command a close")
+            if np.asarray(F, dtype=np.float64)[CMD] < self.close_in_place:
+                cmd[2] = 0.0
         if self.xy_hold_gain > 0 and F is not None and hold_xy is not None:
             err = np.asarray(hold_xy, dtype=np.float64)[:2] - np.asarray(F, dtype=np.float64)[:2]
             cmd[:2] = np.clip(self.xy_hold_gain * err / 0.05, -1.0, 1.0)

@@ -113,6 +113,8 @@ PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
+    ("--lift-close", "lift_close", float, "CMD", "the lift's close actions hold z while the gripper's accumulated "
+     "command is below CMD (a lift command edge; --lift-close=-0.25)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -385,6 +387,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
+        ([f"close{spec.lift_close:g}"] if spec.lift_close != d.lift_close else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

@@ -91,6 +91,10 @@ class TaskSpec:
     ``LiftPhase.brake_speed``) with robosuite OSC's zero command before its policy acts (the
     baseline's monolithic MDP has no lift start and is not braked).  0, the default: on fix 27's
     Can models at 0.03 own + held-out episodes fell from 142 to 138 of 150 (docs, round 21)."""
+    lift_close: float | None = None
+    """The lift's close actions hold z while the gripper's accumulated command is below this
+    (``LiftDiscretizer.close_in_place``, an edge of its command bins; the zig-zag and the
+    baseline alike).  None, the default: off."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -125,6 +129,8 @@ class TaskSpec:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
+        if self.lift_close is not None:
+            LiftDiscretizer(close_in_place=self.lift_close)  # validates it when the spec is made
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -225,6 +231,7 @@ class RaiseDiscretizer(LiftDiscretizer):
     raise_height: float = 0.04
 
     def __post_init__(self):
+        super().__post_init__()
         if self.raise_height not in self.edges_zo:
             object.__setattr__(self, "edges_zo", tuple(sorted(set(self.edges_zo) | {self.raise_height})))
 
@@ -609,7 +616,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
                                                   LiftDiscretizer().edges_zo, raise_height=h,
                                                   # Can: a hand still moving pushes the can (fix 17)
-                                                  xy_speed_edges=(0.06,) if spec.name == "can" else ()),
+                                                  xy_speed_edges=(0.06,) if spec.name == "can" else (),
+                                                  close_in_place=spec.lift_close),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:

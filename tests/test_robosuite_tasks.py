@@ -945,6 +945,23 @@ def test_scripted_release_succeeds_over_the_goal_only():
         assert np.abs(r["offset"] - off).max() < 0.003  # the release happened where it was asked
 
 
+def test_scripted_grasp_closes_at_the_offset_asked_after_resting():
+    """``scripted_grasp``'s offset and rest: the hand closes at grasp point + offset (FakeStack
+    grasps within 1.5 cm: raised at 4 mm, left on the table at 3 cm), after ``rest`` zero steps."""
+    from robosuite_bridge.diagnose import scripted_grasp
+
+    env = FakeStack()
+    for off, raised in (((0.004, 0.0, 0.0), True), ((0.03, 0.0, 0.0), False)):
+        F = scripted_grasp(env, [0, 0], 0.1, off)
+        assert (F[5] > TABLE + 0.05) == raised, off
+    used = []
+    for rest in (0, 3):
+        n = env.steps
+        F = scripted_grasp(env, [0, 0], 0.0, (0.03, 0.0, 0.01), rest=rest)
+        assert np.abs(F[0:3] - F[3:6] - (0.03, 0.0, 0.01)).max() < 0.003  # closed where asked, not on the object
+        used.append(env.steps - n)
+    assert used[1] == used[0] + 3  # the same servo and close steps, and the rest
+
 def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, capsys):
     import runpy
     from pathlib import Path
@@ -1202,6 +1219,33 @@ def test_the_lift_brake_executes_and_records_hold_open_at_the_hand():
     for bad in (-0.01, 1.0):
         with pytest.raises(ConfigurationError, match="lift_brake"):
             replace(can, lift_brake=bad)
+
+
+def test_the_lift_closes_in_place_while_the_grip_is_open():
+    """``TaskSpec.lift_close`` (``LiftDiscretizer.close_in_place``): a close action's z move is
+    sent as 0 while the gripper's accumulated command is below the edge, and as chosen from
+    there on; open actions, and every action without the rule, are untouched; the baseline's
+    lift stage sends the same commands.  The edge must be a command edge (a function of the cell)."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    on, off = phases_for(replace(can, lift_close=-0.25)), phases_for(can)
+    lift = on[1]
+    mono, k = Monolithic(on), Monolithic(on).offsets[1]
+    for cmd in (-1.0, -0.6, -0.2, 0.4, 1.0):
+        F = fv([0.0, 0, TABLE + 0.07], [0, 0, TABLE + 0.06], cmd=cmd)
+        for a in range(lift.n_actions):
+            z, g = lift.d._split(a)
+            sent = lift.command(a, F, {"hold_xy": F[0:2]})
+            assert sent[2] == (0.0 if g > 0 and cmd < -0.25 else z), (cmd, lift.action_name(a))
+            assert off[1].command(a, F, {"hold_xy": F[0:2]})[2] == z
+            assert mono.command(k + a, F, {"hold_xy": F[0:2], "last_phase": 1}).tolist() == sent.tolist()
+    with pytest.raises(ConfigurationError, match="needs the current features"):
+        lift.d.command(1)
+    for bad in (-0.3, 0.0):
+        with pytest.raises(ConfigurationError, match="command edges"):
+            replace(can, lift_close=bad)
+    assert heldout_name("can", replace(can, lift_close=-0.25)) == "heldout_close-0.25.csv"
 
 
 def test_an_episode_records_the_braked_action_it_sent():
