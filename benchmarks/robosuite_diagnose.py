@@ -17,6 +17,9 @@
     # it closes: how many objects are raised and held, by offset
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py grasp --task can \
         --dx=-0.01,-0.005,0,0.005,0.01 --dz 0,0.01 --episodes 10 [--rest 3]
+    # ... the lift phase's own actions from there instead (the last repeats; phase options apply)
+    /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py grasp --task can \
+        --dx=-0.01,0,0.01 --dz 0,0.01 --episodes 8 --actions hold0/close*3,up1/close [--lift-close=-0.25]
 
     # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
     # last checkpoint unless --no-report), for runs made with --no-report
@@ -48,6 +51,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     release_offsets,
     release_table,
     scripted_grasp,
+    scripted_lift,
     scripted_release,
     trace_failures,
 )
@@ -90,6 +94,9 @@ def main(argv=None) -> int:
                     "hand's height over the grasp point (m; negative first: --dz=-0.01,0)")
     ap.add_argument("--dx", default="0", metavar="X1,X2,...", help="grasp: the hand's x offset from the grasp point (m)")
     ap.add_argument("--rest", type=int, default=0, help="grasp: OSC zero-command steps between arriving and closing")
+    ap.add_argument("--actions", default=None, metavar="A*K,B",
+                    help="grasp: instead of the scripted close and rise, the lift phase's actions (the last repeats), "
+                         "e.g. hold0/close*3,up1/close")
     ap.add_argument("--rows", default="speed=0.03,0.06", metavar="Q=E1,E2,...",
                     help="lift: the table's rows, a quantity at the lift's start (speed: the hand's xy speed, m/s; "
                          "dx, dy, dz: the hand's offset to the grasp point, m) and its interior bin edges")
@@ -204,22 +211,37 @@ def drop(a) -> int:
     return 0
 
 
+def lift_actions(text: str) -> list[str]:
+    """``--actions``: ``hold0/close*3,up1/close`` -> three ``hold0/close`` then ``up1/close``."""
+    out = []
+    for tok in text.split(","):
+        name, _, k = tok.partition("*")
+        out += [name] * (int(k) if k else 1)
+    return out
+
+
 def grasp(a) -> int:
-    """The ``grasp`` command: ``scripted_grasp`` at grasp point + (dx, 0, dz) over the grid of
-    --dx x --dz, raised (the lift's goal) and kept (not its abort) counted."""
+    """The ``grasp`` command over the grid of --dx x --dz, from grasp point + (dx, 0, dz):
+    ``scripted_grasp`` (close in place, rise), or with --actions ``scripted_lift`` (the
+    lift phase's own commands, the phase options applied); raised (the lift's goal) and
+    held (not its abort) counted."""
     from robosuite_bridge.tasks import TaskEnv
 
     at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
     env = TaskEnv(a.task, 0)
-    lift = phases_for(a.task)[1]
+    lift = phases_for(replace(TASKS[a.task], **phase_overrides(a)))[1]
+
+    def held(j, off):
+        if a.actions:
+            return scripted_lift(env, [at[0], at[1] + j], lift, lift_actions(a.actions), off, a.rest)
+        F = scripted_grasp(env, [at[0], at[1] + j], 0.20, off, a.rest)
+        return bool(lift.goal(F)[0] and not lift.lost(F)[0])
     try:
         for dz in (float(x) for x in a.dz.split(",")):
             for dx in (float(x) for x in a.dx.split(",")):
-                F = np.array([scripted_grasp(env, [at[0], at[1] + j], 0.20, (dx, 0.0, dz), a.rest)
-                              for j in range(a.episodes)])
-                ok = lift.goal(F) & ~lift.lost(F)
-                print(f"dx {1000 * dx:+.0f} mm, dz {1000 * dz:+.0f} mm: {int(ok.sum())}/{len(ok)} raised and held",
-                      flush=True)
+                ok = [held(j, (dx, 0.0, dz)) for j in range(a.episodes)]
+                print(f"dx {1000 * dx:+.0f} mm, dz {1000 * dz:+.0f} mm: {sum(ok)}/{len(ok)} raised and held"
+                      + (f" ({a.actions})" if a.actions else ""), flush=True)
     finally:
         env.close()
     return 0

@@ -26,7 +26,7 @@ from .tasks import (
 )
 
 __all__ = ["lift_starts", "lift_table", "release_ends", "release_offsets", "release_table", "scripted_grasp",
-           "scripted_release", "trace_failures"]
+           "scripted_lift", "scripted_release", "trace_failures"]
 
 
 def _released(data: TaskSamples, phases):
@@ -171,20 +171,46 @@ def _servo(env, target, grip: float, steps: int, tol: float = 0.002) -> np.ndarr
     return F
 
 
-def scripted_grasp(env, placement, carry: float = 0.15, offset=(0.0, 0.0, 0.0), rest: int = 0) -> np.ndarray:
-    """A scripted grasp, no model: after ``env.reset(placement)`` the hand goes 6 cm over the
-    grasp point + ``offset``, down onto it, waits ``rest`` steps (OSC's zero command), closes
-    (8 steps) and rises ``carry``; returns the features."""
+def _arrive(env, placement, offset, rest: int) -> np.ndarray:
+    """``env.reset(placement)``, the hand 6 cm over the grasp point + ``offset``, down onto it,
+    then ``rest`` steps of OSC's zero command, the gripper open; the last features."""
     env.reset(placement)
     off = np.asarray(offset, dtype=np.float64)
     _servo(env, lambda F: F[OBJ] + off + (0.0, 0.0, 0.06), -1.0, 25)
-    _servo(env, lambda F: F[OBJ] + off, -1.0, 15)
+    F = _servo(env, lambda F: F[OBJ] + off, -1.0, 15)
     for _ in range(rest):
         env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+        F = env.feature_vector()
+    return F
+
+
+def scripted_grasp(env, placement, carry: float = 0.15, offset=(0.0, 0.0, 0.0), rest: int = 0) -> np.ndarray:
+    """A scripted grasp, no model: ``_arrive`` at grasp point + ``offset`` (after ``rest``
+    zero steps), close (8 steps) and rise ``carry``; returns the features."""
+    _arrive(env, placement, offset, rest)
     for _ in range(8):
         env.step(np.array([0.0, 0.0, 0.0, 1.0]))
     top = env.feature_vector()[HAND] + (0.0, 0.0, carry)
     return _servo(env, lambda F: top, 1.0, 15)
+
+
+def scripted_lift(env, placement, lift: LiftPhase, actions, offset=(0.0, 0.0, 0.0), rest: int = 0) -> bool:
+    """No model: ``_arrive`` at grasp point + ``offset``, then the lift phase's own commands
+    for ``actions`` (names; the last repeats) until its goal, its abort or its horizon;
+    whether the object was raised and held."""
+    names = [lift.action_name(a) for a in range(lift.n_actions)]
+    unknown = sorted(set(actions) - set(names))
+    if not actions or unknown:
+        raise ConfigurationError(f"lift actions {unknown or 'none'} given; the lift's are {names}")
+    F = _arrive(env, placement, offset, rest)
+    ctx: dict = {}
+    lift.start(F, ctx)
+    for t in range(lift.horizon):
+        env.step(lift.command(names.index(actions[min(t, len(actions) - 1)]), F, ctx))
+        F = env.feature_vector()
+        if lift.goal(F)[0] or lift.lost(F)[0]:
+            break
+    return bool(lift.goal(F)[0] and not lift.lost(F)[0])
 
 
 def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25,

@@ -195,26 +195,21 @@ def test_nut_place_turns_a_handle_pointing_away_sideways_and_keeps_the_nut():
 def test_can_lift_closing_in_place_raises_the_can_that_rising_while_closing_loses():
     """Round 22 (``TaskSpec.lift_close``): from the can's grasp point with an open grip,
     ``up1/close`` at once leaves the can behind; with the close sent in place while the
-    accumulated command is below -0.25 the same actions raise it."""
+    accumulated command is below -0.25 the same actions raise it, as three ``hold0/close``
+    first do without the rule (``scripted_lift``)."""
     from dataclasses import replace
 
-    from robosuite_bridge.diagnose import _servo
-    from robosuite_bridge.tasks import OBJ, TASKS, TaskEnv, phases_for
+    from catmdp.errors import ConfigurationError
+    from robosuite_bridge.diagnose import scripted_lift
+    from robosuite_bridge.tasks import TASKS, TaskEnv, phases_for
 
     env = TaskEnv("can", 0)
     try:
-        for close, raised in ((None, False), (-0.25, True)):
+        for close, actions, raised in ((None, ["up1/close"], False), (-0.25, ["up1/close"], True),
+                                       (None, ["hold0/close"] * 3 + ["up1/close"], True)):
             lift = phases_for(replace(TASKS["can"], lift_close=close))[1]
-            up_close = [lift.action_name(a) for a in range(lift.n_actions)].index("up1/close")
-            env.reset([7, 2_000_000])
-            F = _servo(env, lambda F: F[OBJ], -1.0, 25)
-            ctx: dict = {}
-            lift.start(F, ctx)
-            for _ in range(lift.horizon):
-                env.step(lift.command(up_close, F, ctx))
-                F = env.feature_vector()
-                if lift.goal(F)[0] or lift.lost(F)[0]:
-                    break
-            assert bool(lift.goal(F)[0] and not lift.lost(F)[0]) == raised, close
+            assert scripted_lift(env, [7, 2_000_000], lift, actions) == raised, (close, actions)
+        with pytest.raises(ConfigurationError, match="up2/close"):
+            scripted_lift(env, [7, 2_000_000], lift, ["up2/close"])
     finally:
         env.close()

@@ -962,6 +962,15 @@ def test_scripted_grasp_closes_at_the_offset_asked_after_resting():
         used.append(env.steps - n)
     assert used[1] == used[0] + 3  # the same servo and close steps, and the rest
 
+def test_diagnose_grasp_actions_parse_into_the_lift_sequence():
+    import runpy
+    from pathlib import Path
+
+    parse = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["lift_actions"]
+    assert parse("hold0/close*3,up1/close") == ["hold0/close"] * 3 + ["up1/close"]
+    assert parse("up1/close") == ["up1/close"]
+
+
 def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, capsys):
     import runpy
     from pathlib import Path
