@@ -254,9 +254,9 @@ class LiftDiscretizer:
     close_in_place: float | None = None
     """A close action's z move is sent as 0 while the gripper's accumulated command is below
     this (an edge of ``edges_cmd``, so the rule is a function of the cell and the action): the
-    fingers close in place before the hand moves.  None: off.  Can, scripted from the grasp
-    point (docs, round 22): ``up1/close`` from the open grip lost the can in every trial, the
-    fingers closing in place for 3 steps first in almost none."""
+    fingers close in place before the hand moves.  None: off.  Can, scripted from rest at the
+    grasp point (docs, round 22): ``up1/close`` from the open grip raised the can in 0 of 80,
+    with the rule at -0.25 in 79; trained, it did not beat the default (``TaskSpec.lift_close``)."""
 
     def __post_init__(self):
         if self.close_in_place is not None and not (self.use_grip_cmd and self.close_in_place in self.edges_cmd):
