@@ -96,7 +96,8 @@ class TaskSpec:
     (``LiftDiscretizer.close_in_place``, an edge of its command bins; the zig-zag and the
     baseline alike).  None, the default: off.  Can at -0.25, trained (seeds 0-3 x 40k): own +
     held-out 110 of 120 against fix 27 re-run's 114, one seed's hand arriving fast losing 7
-    of 20 held-out cans in the lift (docs, round 22)."""
+    of 20 held-out cans in the lift; with seed 4, 132 of 150 against 127: within the seeds'
+    spread (docs, round 22)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
