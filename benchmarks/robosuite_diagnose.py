@@ -43,10 +43,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from catmdp.errors import run_reporting  # noqa: E402
+from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
     lift_starts,
     lift_table,
+    raised_and_held,
     release_ends,
     release_offsets,
     release_table,
@@ -171,7 +172,7 @@ def main(argv=None) -> int:
     from robosuite_bridge.tasks import TaskEnv
 
     data = samples(a.seed)
-    at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (a.seed, 1_000_000)
+    at = placements(a, (a.seed, 1_000_000))
     env = TaskEnv(a.task, a.seed)
     try:
         rows = trace_failures(env, phases, data, a.phase % len(phases), a.episodes, at,
@@ -191,11 +192,16 @@ def main(argv=None) -> int:
     return 0
 
 
+def placements(a, default: tuple[int, int]) -> tuple[int, ...]:
+    """``--placements S,B`` as integers, else ``default``."""
+    return tuple(int(x) for x in a.placements.split(",")) if a.placements else default
+
+
 def drop(a) -> int:
     """The ``drop`` command: ``scripted_release`` over the grid of --dz x --radii."""
     from robosuite_bridge.tasks import TaskEnv
 
-    at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
+    at = placements(a, (7, 2_000_000))
     env = TaskEnv(a.task, 0)
     place = phases_for(a.task)[-1] if a.open == "task" else None
     try:
@@ -216,6 +222,8 @@ def lift_actions(text: str) -> list[str]:
     out = []
     for tok in text.split(","):
         name, _, k = tok.partition("*")
+        if k and not k.isdigit():
+            raise ConfigurationError(f"--actions {tok!r}: the count after '*' must be a whole number")
         out += [name] * (int(k) if k else 1)
     return out
 
@@ -227,15 +235,14 @@ def grasp(a) -> int:
     held (not its abort) counted."""
     from robosuite_bridge.tasks import TaskEnv
 
-    at = tuple(int(x) for x in a.placements.split(",")) if a.placements else (7, 2_000_000)
+    at = placements(a, (7, 2_000_000))
     env = TaskEnv(a.task, 0)
     lift = phases_for(replace(TASKS[a.task], **phase_overrides(a)))[1]
 
     def held(j, off):
         if a.actions:
             return scripted_lift(env, [at[0], at[1] + j], lift, lift_actions(a.actions), off, a.rest)
-        F = scripted_grasp(env, [at[0], at[1] + j], 0.20, off, a.rest)
-        return bool(lift.goal(F)[0] and not lift.lost(F)[0])
+        return raised_and_held(lift, scripted_grasp(env, [at[0], at[1] + j], 0.20, off, a.rest))
     try:
         for dz in (float(x) for x in a.dz.split(",")):
             for dx in (float(x) for x in a.dx.split(",")):

@@ -25,7 +25,7 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["lift_starts", "lift_table", "release_ends", "release_offsets", "release_table", "scripted_grasp",
+__all__ = ["lift_starts", "lift_table", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_grasp",
            "scripted_lift", "scripted_release", "trace_failures"]
 
 
@@ -194,6 +194,11 @@ def scripted_grasp(env, placement, carry: float = 0.15, offset=(0.0, 0.0, 0.0), 
     return _servo(env, lambda F: top, 1.0, 15)
 
 
+def raised_and_held(lift: LiftPhase, F) -> bool:
+    """The lift's goal holds at features F and its abort does not (the object is in the hand)."""
+    return bool(lift.goal(F)[0] and not lift.lost(F)[0])
+
+
 def scripted_lift(env, placement, lift: LiftPhase, actions, offset=(0.0, 0.0, 0.0), rest: int = 0) -> bool:
     """No model: ``_arrive`` at grasp point + ``offset``, then the lift phase's own commands
     for ``actions`` (names; the last repeats) until its goal, its abort or its horizon;
@@ -210,7 +215,7 @@ def scripted_lift(env, placement, lift: LiftPhase, actions, offset=(0.0, 0.0, 0.
         F = env.feature_vector()
         if lift.goal(F)[0] or lift.lost(F)[0]:
             break
-    return bool(lift.goal(F)[0] and not lift.lost(F)[0])
+    return raised_and_held(lift, F)
 
 
 def scripted_release(env, placement, offset, carry: float = 0.15, wait: int = 25,

@@ -962,6 +962,7 @@ def test_scripted_grasp_closes_at_the_offset_asked_after_resting():
         used.append(env.steps - n)
     assert used[1] == used[0] + 3  # the same servo and close steps, and the rest
 
+
 def test_diagnose_grasp_actions_parse_into_the_lift_sequence():
     import runpy
     from pathlib import Path
@@ -969,6 +970,8 @@ def test_diagnose_grasp_actions_parse_into_the_lift_sequence():
     parse = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["lift_actions"]
     assert parse("hold0/close*3,up1/close") == ["hold0/close"] * 3 + ["up1/close"]
     assert parse("up1/close") == ["up1/close"]
+    with pytest.raises(ConfigurationError, match="whole number"):
+        parse("hold0/close*x")
 
 
 def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, capsys):
@@ -1240,7 +1243,8 @@ def test_the_lift_closes_in_place_while_the_grip_is_open():
     can = TASKS["can"]
     on, off = phases_for(replace(can, lift_close=-0.25)), phases_for(can)
     lift = on[1]
-    mono, k = Monolithic(on), Monolithic(on).offsets[1]
+    mono = Monolithic(on)
+    k = mono.offsets[1]
     for cmd in (-1.0, -0.6, -0.2, 0.4, 1.0):
         F = fv([0.0, 0, TABLE + 0.07], [0, 0, TABLE + 0.06], cmd=cmd)
         for a in range(lift.n_actions):
