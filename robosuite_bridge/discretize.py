@@ -257,11 +257,19 @@ class LiftDiscretizer:
     fingers close in place before the hand moves.  None: off.  Can, scripted from rest at the
     grasp point (docs, round 22): ``up1/close`` from the open grip raised the can in 0 of 80,
     with the rule at -0.25 in 79; trained, it did not beat the default (``TaskSpec.lift_close``)."""
+    close_hold_gain: float = 0.0
+    """> 0 (with ``close_in_place``): instead of 0, the close's z is servoed to the hand's height
+    where the current run of in-place closes began, clip(gain * (z_at - z) / 0.05, -1, 1), as
+    ``xy_hold_gain`` holds x, y: a hand arriving fast rose 1-2.5 cm while z 0 was sent (docs,
+    round 22)."""
 
     def __post_init__(self):
         if self.close_in_place is not None and not (self.use_grip_cmd and self.close_in_place in self.edges_cmd):
             raise ConfigurationError(f"close_in_place {self.close_in_place!r} must be one of the command edges "
                                      f"{self.edges_cmd} (with use_grip_cmd), so that the rule is a function of the cell")
+        if not 0.0 <= self.close_hold_gain <= 10.0 or (self.close_hold_gain > 0 and self.close_in_place is None):
+            raise ConfigurationError(f"close_hold_gain {self.close_hold_gain!r} must lie in [0, 10] and, above 0, "
+                                     "needs close_in_place (it servoes the in-place close's height)")
 
     @property
     def grid(self) -> Grid:
@@ -290,17 +298,25 @@ class LiftDiscretizer:
         z, g = self._split(int(a))
         return f"{'up' if z > 0 else 'down' if z < 0 else 'hold'}{abs(z):g}/{'close' if g > 0 else 'open'}"
 
-    def command(self, a: int, F=None, hold_xy=None) -> np.ndarray:
-        """The robosuite action: z move and gripper of action a (z 0 for a close while the grip
-        is open, ``close_in_place``); x, y held (see ``xy_hold_gain``; needs the current
-        features F and the hold point)."""
+    def closing_in_place(self, a: int, F=None) -> bool:
+        """Whether action a at features F is a close sent in place (``close_in_place``): a close
+        while the gripper's accumulated command is below that edge."""
+        if self.close_in_place is None or self._split(int(a))[1] <= 0:
+            return False
+        if F is None:
+            raise ConfigurationError("close_in_place needs the current features F to command a close")
+        return bool(np.asarray(F, dtype=np.float64)[CMD] < self.close_in_place)
+
+    def command(self, a: int, F=None, hold_xy=None, close_z=None) -> np.ndarray:
+        """The robosuite action: z move and gripper of action a (for a close while the grip is
+        open, ``close_in_place``: z 0, or with ``close_hold_gain`` servoed to ``close_z``); x, y
+        held (see ``xy_hold_gain``; needs the current features F and the hold point)."""
         z, g = self._split(int(a))
         cmd = np.array([0.0, 0.0, z, g])
-        if self.close_in_place is not None and g > 0:
-            if F is None:
-                raise ConfigurationError("close_in_place needs the current features F to command a close")
-            if np.asarray(F, dtype=np.float64)[CMD] < self.close_in_place:
-                cmd[2] = 0.0
+        if self.closing_in_place(a, F):
+            cmd[2] = 0.0
+            if self.close_hold_gain > 0 and close_z is not None:
+                cmd[2] = np.clip(self.close_hold_gain * (close_z - np.asarray(F, dtype=np.float64)[2]) / 0.05, -1.0, 1.0)
         if self.xy_hold_gain > 0 and F is not None and hold_xy is not None:
             err = np.asarray(hold_xy, dtype=np.float64)[:2] - np.asarray(F, dtype=np.float64)[:2]
             cmd[:2] = np.clip(self.xy_hold_gain * err / 0.05, -1.0, 1.0)

@@ -115,6 +115,8 @@ PHASE_OPTIONS = (
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", float, "CMD", "the lift's close actions hold z while the gripper's accumulated "
      "command is below CMD (a lift command edge; --lift-close=-0.25)"),
+    ("--lift-close-hold", "lift_close_hold", float, "GAIN", "with --lift-close: servo the in-place close's "
+     "height to where it began with GAIN instead of sending z 0"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -388,6 +390,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         ([f"close{spec.lift_close:g}"] if spec.lift_close != d.lift_close else []) + \
+        ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

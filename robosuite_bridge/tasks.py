@@ -98,6 +98,9 @@ class TaskSpec:
     held-out 110 of 120 against fix 27 re-run's 114, one seed's hand arriving fast losing 7
     of 20 held-out cans in the lift; with seed 4, 132 of 150 against 127: within the seeds'
     spread (docs, round 22)."""
+    lift_close_hold: float = 0.0
+    """> 0 (with ``lift_close``): the in-place close servoes the hand's height to where it began
+    with this gain (``LiftDiscretizer.close_hold_gain``) instead of sending z 0."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -132,8 +135,8 @@ class TaskSpec:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
-        if self.lift_close is not None:
-            LiftDiscretizer(close_in_place=self.lift_close)  # validates it when the spec is made
+        if self.lift_close is not None or self.lift_close_hold:
+            LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold)  # validates them
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -277,6 +280,7 @@ class LiftPhase(_Phase):
     def start(self, F, ctx):
         ctx["hold_xy"] = np.asarray(F)[0:2].copy()
         ctx["braked"] = 0 if self.brake_speed > 0 else None
+        ctx.pop("close_z", None)
 
     def executed(self, a, F, ctx):
         """``hold0/open`` at the hand while braking (``brake_speed``), else a."""
@@ -291,7 +295,13 @@ class LiftPhase(_Phase):
         return a
 
     def command(self, a, F, ctx):
-        return self.d.command(a, F, ctx.get("hold_xy"))
+        """The discretizer's command; ``close_z``: the hand's height where the current run of
+        in-place closes began (``LiftDiscretizer.close_hold_gain``)."""
+        if self.d.closing_in_place(a, F):
+            ctx.setdefault("close_z", float(np.asarray(F)[2]))
+        else:
+            ctx.pop("close_z", None)
+        return self.d.command(a, F, ctx.get("hold_xy"), ctx.get("close_z"))
 
     def action_name(self, a):
         return self.d.action_name(a)
@@ -620,7 +630,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   LiftDiscretizer().edges_zo, raise_height=h,
                                                   # Can: a hand still moving pushes the can (fix 17)
                                                   xy_speed_edges=(0.06,) if spec.name == "can" else (),
-                                                  close_in_place=spec.lift_close),
+                                                  close_in_place=spec.lift_close,
+                                                  close_hold_gain=spec.lift_close_hold),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:

@@ -1261,6 +1261,40 @@ def test_the_lift_closes_in_place_while_the_grip_is_open():
     assert heldout_name("can", replace(can, lift_close=-0.25)) == "heldout_close-0.25.csv"
 
 
+def test_the_in_place_close_holds_the_height_where_it_began():
+    """``TaskSpec.lift_close_hold`` (``LiftDiscretizer.close_hold_gain``): an in-place close's z
+    is servoed to the hand's height at the first close of the run, clip(gain * dz / 0.05); an
+    open, a close past the edge or a new lift start ends the run, and the next run holds its own
+    height.  The gain needs the rule and must lie in [0, 10]."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    lift = phases_for(replace(can, lift_close=-0.25, lift_close_hold=2.0))[1]
+    up_close, up_open = lift.d.z_moves.index(1.0) * 2 + 1, lift.d.z_moves.index(1.0) * 2
+    at = fv([0.0, 0, TABLE + 0.07], [0, 0, TABLE + 0.06], cmd=-1.0)
+    ctx: dict = {}
+    lift.start(at, ctx)
+    assert lift.command(up_close, at, ctx)[2] == 0.0 and ctx["close_z"] == at[2]
+    risen = fv([0.0, 0, TABLE + 0.08], [0, 0, TABLE + 0.06], cmd=-0.6)
+    assert lift.command(up_close, risen, ctx)[2] == pytest.approx(-0.4)  # 2 x -1 cm / 5 cm
+    far = fv([0.0, 0, TABLE + 0.12], [0, 0, TABLE + 0.06], cmd=-0.6)
+    assert lift.command(up_close, far, ctx)[2] == -1.0  # clipped
+    closed = fv([0.0, 0, TABLE + 0.08], [0, 0, TABLE + 0.06], cmd=0.0)
+    assert lift.command(up_close, closed, ctx)[2] == 1.0 and "close_z" not in ctx  # past the edge: as chosen
+    assert lift.command(up_close, risen, ctx)[2] == 0.0 and ctx["close_z"] == risen[2]  # a new run: its own height
+    assert lift.command(up_open, risen, ctx)[2] == 1.0 and "close_z" not in ctx
+    lift.command(up_close, risen, ctx)
+    lift.start(at, ctx)
+    assert "close_z" not in ctx
+    assert phases_for(replace(can, lift_close=-0.25))[1].command(up_close, risen, {"close_z": at[2]})[2] == 0.0
+    for bad in ({"lift_close_hold": 2.0}, {"lift_close": -0.25, "lift_close_hold": -1.0},
+                {"lift_close": -0.25, "lift_close_hold": 11.0}):
+        with pytest.raises(ConfigurationError, match="close_hold_gain"):
+            replace(can, **bad)
+    assert heldout_name("can", replace(can, lift_close=-0.25, lift_close_hold=2.0)) == \
+        "heldout_close-0.25_closehold2.csv"
+
+
 def test_an_episode_records_the_braked_action_it_sent():
     """``run_task_episode`` sends and records ``executed``'s action: with the brake the lift's
     first rows from a fast start are ``hold0/open`` whatever the chooser said, without it never."""
