@@ -41,6 +41,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import benchmarks._blas  # noqa: E402, F401  (before numpy: the same kernels on every x86 CPU)
+
+# isort: split
 import numpy as np  # noqa: E402
 
 from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402

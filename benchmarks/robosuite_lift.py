@@ -21,6 +21,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import benchmarks._blas  # noqa: E402, F401  (before numpy: the same kernels on every x86 CPU)
+
+# isort: split
 from robosuite_bridge.cli import _parser, run_lift  # noqa: E402
 
 
