@@ -256,12 +256,12 @@ class LiftDiscretizer:
     this (an edge of ``edges_cmd``, so the rule is a function of the cell and the action): the
     fingers close in place before the hand moves.  None: off.  Can, scripted from rest at the
     grasp point (docs, round 22): ``up1/close`` from the open grip raised the can in 0 of 80,
-    with the rule at -0.25 in 79; trained, it did not beat the default (``TaskSpec.lift_close``)."""
+    with the rule at -0.25 in 79 (``TaskSpec.lift_close``)."""
     close_hold_gain: float = 0.0
     """> 0 (with ``close_in_place``): instead of 0, the close's z is servoed to the hand's height
     where the current run of in-place closes began, clip(gain * (z_at - z) / 0.05, -1, 1), as
     ``xy_hold_gain`` holds x, y: a hand arriving fast rose 1-2.5 cm while z 0 was sent (docs,
-    round 22)."""
+    round 22; Can's default since round 23, ``TaskSpec.lift_close_hold``)."""
 
     def __post_init__(self):
         if self.close_in_place is not None and not (self.use_grip_cmd and self.close_in_place in self.edges_cmd):

@@ -109,14 +109,25 @@ def bin_edges(text: str) -> tuple[float, ...]:
         raise ConfigurationError(f"bin edges must be comma-separated numbers, got {text!r}") from None
 
 
+def close_edge(text: str) -> float | str:
+    """An argparse ``type`` for ``--lift-close``: a command edge, or ``off`` (no in-place close,
+    and so no height hold: how the runs before Can's fix 33 were made)."""
+    if text.strip().lower() == "off":
+        return "off"
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigurationError(f"--lift-close takes a command edge or 'off', got {text!r}") from None
+
+
 PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
-    ("--lift-close", "lift_close", float, "CMD", "the lift's close actions hold z while the gripper's accumulated "
-     "command is below CMD (a lift command edge; --lift-close=-0.25)"),
-    ("--lift-close-hold", "lift_close_hold", float, "GAIN", "with --lift-close: servo the in-place close's "
-     "height to where it began with GAIN instead of sending z 0"),
+    ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "
+     "accumulated command is below CMD (a lift command edge, --lift-close=-0.25: Can's default; off: never)"),
+    ("--lift-close-hold", "lift_close_hold", float, "GAIN", "the in-place close's height servoed to where it "
+     "began with GAIN (Can's default 2; 0: z 0 sent)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -129,8 +140,13 @@ def add_phase_options(ap) -> None:
 
 
 def phase_overrides(a) -> dict:
-    """The ``TaskSpec`` fields that ``add_phase_options``'s parsed options ``a`` set."""
-    return {f: getattr(a, f) for _, f, *_ in PHASE_OPTIONS if getattr(a, f) is not None}
+    """The ``TaskSpec`` fields that ``add_phase_options``'s parsed options ``a`` set
+    (``--lift-close off``: ``lift_close`` None and, unless given, ``lift_close_hold`` 0)."""
+    over = {f: getattr(a, f) for _, f, *_ in PHASE_OPTIONS if getattr(a, f) is not None}
+    if over.get("lift_close") == "off":
+        over["lift_close"] = None
+        over.setdefault("lift_close_hold", 0.0)
+    return over
 
 
 def undefined(task: str, method: str) -> bool:
@@ -389,7 +405,8 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
-        ([f"close{spec.lift_close:g}"] if spec.lift_close != d.lift_close else []) + \
+        (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
+         if spec.lift_close != d.lift_close else []) + \
         ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \

@@ -94,13 +94,14 @@ class TaskSpec:
     lift_close: float | None = None
     """The lift's close actions hold z while the gripper's accumulated command is below this
     (``LiftDiscretizer.close_in_place``, an edge of its command bins; the zig-zag and the
-    baseline alike).  None, the default: off.  Can at -0.25, trained (seeds 0-3 x 40k): own +
-    held-out 110 of 120 against fix 27 re-run's 114, one seed's hand arriving fast losing 7
-    of 20 held-out cans in the lift; with seed 4, 132 of 150 against 127: within the seeds'
-    spread (docs, round 22)."""
+    baseline alike).  None: off.  Can: -0.25 with ``lift_close_hold`` 2 (fix 33).  Sent as
+    z 0 (fix 32, trained, seeds 0-4 x 40k): own + held-out 132 of 150 against fix 27 re-run's
+    127, within the seeds' spread (docs, round 22)."""
     lift_close_hold: float = 0.0
     """> 0 (with ``lift_close``): the in-place close servoes the hand's height to where it began
-    with this gain (``LiftDiscretizer.close_hold_gain``) instead of sending z 0."""
+    with this gain (``LiftDiscretizer.close_hold_gain``) instead of sending z 0.  Can: 2 (fix
+    33, trained, seeds 0-4 x 40k): own + held-out 140 of 150 against fix 32's 132 and fix 27
+    re-run's 127 on the same kernels (docs, round 23)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -152,7 +153,7 @@ TASKS = {
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True,
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
-                    eval_stay=3, eval_stay_phases=("place",)),
+                    eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0),
 }
 
 

@@ -205,10 +205,11 @@ def test_can_lift_closing_in_place_raises_the_can_that_rising_while_closing_lose
 
     env = TaskEnv("can", 0)
     try:
-        for close, actions, raised in ((None, ["up1/close"], False), (-0.25, ["up1/close"], True),
-                                       (None, ["hold0/close"] * 3 + ["up1/close"], True)):
-            lift = phases_for(replace(TASKS["can"], lift_close=close))[1]
-            assert scripted_lift(env, [7, 2_000_000], lift, actions) == raised, (close, actions)
+        for close, hold, actions, raised in ((None, 0.0, ["up1/close"], False), (-0.25, 0.0, ["up1/close"], True),
+                                             (None, 0.0, ["hold0/close"] * 3 + ["up1/close"], True),
+                                             (-0.25, 2.0, ["up1/close"], True)):  # the last: Can's default
+            lift = phases_for(replace(TASKS["can"], lift_close=close, lift_close_hold=hold))[1]
+            assert scripted_lift(env, [7, 2_000_000], lift, actions) == raised, (close, hold, actions)
         with pytest.raises(ConfigurationError, match="up2/close"):
             scripted_lift(env, [7, 2_000_000], lift, ["up2/close"])
     finally:

@@ -1241,7 +1241,8 @@ def test_the_lift_closes_in_place_while_the_grip_is_open():
     from robosuite_bridge.study import heldout_name
 
     can = TASKS["can"]
-    on, off = phases_for(replace(can, lift_close=-0.25)), phases_for(can)
+    on = phases_for(replace(can, lift_close=-0.25, lift_close_hold=0.0))
+    off = phases_for(replace(can, lift_close=None, lift_close_hold=0.0))
     lift = on[1]
     mono = Monolithic(on)
     k = mono.offsets[1]
@@ -1258,18 +1259,18 @@ def test_the_lift_closes_in_place_while_the_grip_is_open():
     for bad in (-0.3, 0.0):
         with pytest.raises(ConfigurationError, match="command edges"):
             replace(can, lift_close=bad)
-    assert heldout_name("can", replace(can, lift_close=-0.25)) == "heldout_close-0.25.csv"
+    assert heldout_name("can", replace(can, lift_close_hold=0.0)) == "heldout_closehold0.csv"
+    assert heldout_name("can", replace(can, lift_close=None, lift_close_hold=0.0)) == "heldout_closeoff_closehold0.csv"
 
 
 def test_the_in_place_close_holds_the_height_where_it_began():
     """``TaskSpec.lift_close_hold`` (``LiftDiscretizer.close_hold_gain``): an in-place close's z
     is servoed to the hand's height at the first close of the run, clip(gain * dz / 0.05); an
     open, a close past the edge or a new lift start ends the run, and the next run holds its own
-    height.  The gain needs the rule and must lie in [0, 10]."""
-    from robosuite_bridge.study import heldout_name
-
+    height (Can's default, fix 33).  The gain needs the rule and must lie in [0, 10]."""
     can = TASKS["can"]
-    lift = phases_for(replace(can, lift_close=-0.25, lift_close_hold=2.0))[1]
+    assert (can.lift_close, can.lift_close_hold) == (-0.25, 2.0)
+    lift = phases_for(can)[1]
     up_close, up_open = lift.d.z_moves.index(1.0) * 2 + 1, lift.d.z_moves.index(1.0) * 2
     at = fv([0.0, 0, TABLE + 0.07], [0, 0, TABLE + 0.06], cmd=-1.0)
     ctx: dict = {}
@@ -1286,13 +1287,32 @@ def test_the_in_place_close_holds_the_height_where_it_began():
     lift.command(up_close, risen, ctx)
     lift.start(at, ctx)
     assert "close_z" not in ctx
-    assert phases_for(replace(can, lift_close=-0.25))[1].command(up_close, risen, {"close_z": at[2]})[2] == 0.0
-    for bad in ({"lift_close_hold": 2.0}, {"lift_close": -0.25, "lift_close_hold": -1.0},
-                {"lift_close": -0.25, "lift_close_hold": 11.0}):
+    assert phases_for(replace(can, lift_close_hold=0.0))[1].command(up_close, risen, {"close_z": at[2]})[2] == 0.0
+    for bad in ({"lift_close": None}, {"lift_close_hold": -1.0}, {"lift_close_hold": 11.0}):
         with pytest.raises(ConfigurationError, match="close_hold_gain"):
             replace(can, **bad)
-    assert heldout_name("can", replace(can, lift_close=-0.25, lift_close_hold=2.0)) == \
-        "heldout_close-0.25_closehold2.csv"
+
+
+def test_lift_close_off_restores_the_runs_made_before_fix_33(capsys):
+    """``--lift-close off`` (``study.close_edge``, ``phase_overrides``): no in-place close and no
+    height hold, Can's lift before fix 33; a number is an edge; anything else is refused by name."""
+    import argparse
+
+    from robosuite_bridge.study import add_phase_options, heldout_name, phase_overrides
+
+    ap = argparse.ArgumentParser()
+    add_phase_options(ap)
+    assert phase_overrides(ap.parse_args([])) == {}
+    off = phase_overrides(ap.parse_args(["--lift-close", "off"]))
+    assert off == {"lift_close": None, "lift_close_hold": 0.0}
+    spec = replace(TASKS["can"], **off)
+    assert not phases_for(spec)[1].d.closing_in_place(1, fv([0.0, 0, TABLE + 0.07], [0, 0, TABLE + 0.06], cmd=-1.0))
+    assert heldout_name("can", spec) == "heldout_closeoff_closehold0.csv"
+    assert phase_overrides(ap.parse_args(["--lift-close=-0.25", "--lift-close-hold", "0"])) == \
+        {"lift_close": -0.25, "lift_close_hold": 0.0}
+    with pytest.raises(SystemExit):
+        ap.parse_args(["--lift-close", "of"])
+    assert "--lift-close: invalid close_edge value: 'of'" in capsys.readouterr().err
 
 
 def test_an_episode_records_the_braked_action_it_sent():
