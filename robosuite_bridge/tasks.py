@@ -101,7 +101,8 @@ class TaskSpec:
     """> 0 (with ``lift_close``): the in-place close servoes the hand's height to where it began
     with this gain (``LiftDiscretizer.close_hold_gain``) instead of sending z 0.  Can: 2 (fix
     33, trained, seeds 0-4 x 40k): own + held-out 140 of 150 against fix 32's 132 and fix 27
-    re-run's 127 on the same kernels (docs, round 23)."""
+    re-run's 127 on OpenBLAS's Cooperlake kernels, 145 against fix 27's 142 on Haswell (docs,
+    round 23)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
