@@ -120,6 +120,14 @@ def close_edge(text: str) -> float | str:
         raise ConfigurationError(f"--lift-close takes a command edge or 'off', got {text!r}") from None
 
 
+def on_off(text: str) -> bool:
+    """An argparse ``type``: ``on`` or ``off`` (``--lift-close-cap``)."""
+    t = text.strip().lower()
+    if t not in ("on", "off"):
+        raise ConfigurationError(f"expected 'on' or 'off', got {text!r}")
+    return t == "on"
+
+
 PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
@@ -128,6 +136,8 @@ PHASE_OPTIONS = (
      "accumulated command is below CMD (a lift command edge, --lift-close=-0.25: Can's default; off: never)"),
     ("--lift-close-hold", "lift_close_hold", float, "GAIN", "the in-place close's height servoed to where it "
      "began with GAIN (Can's default 2; 0: z 0 sent)"),
+    ("--lift-close-cap", "lift_close_cap", on_off, "on|off", "the held height at most the hand's at the "
+     "lift's start (fix 34; default off)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -408,6 +418,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
          if spec.lift_close != d.lift_close else []) + \
         ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
+        (["closecap" + ("on" if spec.lift_close_cap else "off")] if spec.lift_close_cap != d.lift_close_cap else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

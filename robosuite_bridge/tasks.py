@@ -103,6 +103,10 @@ class TaskSpec:
     33, trained, seeds 0-4 x 40k): own + held-out 140 of 150 against fix 32's 132 and fix 27
     re-run's 127 on OpenBLAS's Cooperlake kernels, 145 against fix 27's 142 on Haswell (docs,
     round 23)."""
+    lift_close_cap: bool = False
+    """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
+    at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
+    the fingers to where reach delivered them (fix 34; docs, round 24)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -139,6 +143,9 @@ class TaskSpec:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
         if self.lift_close is not None or self.lift_close_hold:
             LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold)  # validates them
+        if self.lift_close_cap and not self.lift_close_hold:
+            raise ConfigurationError(f"task {self.name!r}: lift_close_cap caps the height lift_close_hold servoes to; "
+                                     "it needs lift_close_hold > 0")
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -268,6 +275,11 @@ class LiftPhase(_Phase):
     its hold point the hand itself: robosuite OSC's zero command, which damps the hand; the
     hold point is then where it stopped.  Can's training lifts lost the can within 6 steps
     0.9% of the time from below 0.03 m/s, 5.6-12.3% from above 0.06 (docs, round 20)."""
+    close_cap: bool = False
+    """The height an in-place close is held at (``LiftDiscretizer.close_hold_gain``) is the lower
+    of the hand's height where the run of closes began and at the lift's start
+    (``TaskSpec.lift_close_cap``): fix 33's remaining aborts closed 1.1-1.8 cm above the grasp
+    point after an ``up1/open`` (docs, round 23)."""
     brake_steps: int = 4
     name: str = "lift"
 
@@ -282,6 +294,7 @@ class LiftPhase(_Phase):
     def start(self, F, ctx):
         ctx["hold_xy"] = np.asarray(F)[0:2].copy()
         ctx["braked"] = 0 if self.brake_speed > 0 else None
+        ctx["start_z"] = float(np.asarray(F)[2])
         ctx.pop("close_z", None)
 
     def executed(self, a, F, ctx):
@@ -298,9 +311,11 @@ class LiftPhase(_Phase):
 
     def command(self, a, F, ctx):
         """The discretizer's command; ``close_z``: the hand's height where the current run of
-        in-place closes began (``LiftDiscretizer.close_hold_gain``)."""
+        in-place closes began (``LiftDiscretizer.close_hold_gain``), with ``close_cap`` at most
+        the height at the lift's start."""
         if self.d.closing_in_place(a, F):
-            ctx.setdefault("close_z", float(np.asarray(F)[2]))
+            z = float(np.asarray(F)[2])
+            ctx.setdefault("close_z", min(z, ctx.get("start_z", z)) if self.close_cap else z)
         else:
             ctx.pop("close_z", None)
         return self.d.command(a, F, ctx.get("hold_xy"), ctx.get("close_z"))
@@ -635,6 +650,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   close_in_place=spec.lift_close,
                                                   close_hold_gain=spec.lift_close_hold),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
+                                 close_cap=spec.lift_close_cap,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:
                                  # 106 of 114 lift failures at the horizon; measured, see docs)

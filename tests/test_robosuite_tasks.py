@@ -1293,6 +1293,44 @@ def test_the_in_place_close_holds_the_height_where_it_began():
             replace(can, **bad)
 
 
+def test_the_capped_close_holds_no_higher_than_the_lift_started(capsys):
+    """``TaskSpec.lift_close_cap`` (``LiftPhase.close_cap``, fix 34): a run of in-place closes
+    begun above the lift's start height is servoed down to it, one begun below holds its own;
+    off (the default) holds where the run began.  The cap needs the height hold; ``--lift-close-cap``
+    takes on or off and names its held-out file."""
+    import argparse
+
+    from robosuite_bridge.study import add_phase_options, heldout_name, phase_overrides
+
+    can = TASKS["can"]
+    assert can.lift_close_cap is False
+    capped, plain = phases_for(replace(can, lift_close_cap=True))[1], phases_for(can)[1]
+    up_close, up_open = capped.d.z_moves.index(1.0) * 2 + 1, capped.d.z_moves.index(1.0) * 2
+    at = fv([0.0, 0, TABLE + 0.07], [0, 0, TABLE + 0.06], cmd=-1.0)
+    risen = fv([0.0, 0, TABLE + 0.085], [0, 0, TABLE + 0.06], cmd=-1.0)
+    low = fv([0.0, 0, TABLE + 0.06], [0, 0, TABLE + 0.06], cmd=-1.0)
+    for lift, want in ((capped, (at[2], -0.6)), (plain, (risen[2], 0.0))):
+        ctx: dict = {}
+        lift.start(at, ctx)
+        assert lift.command(up_open, risen, ctx)[2] == 1.0  # up1/open raised the hand 1.5 cm
+        cmd = lift.command(up_close, risen, ctx)
+        assert ctx["close_z"] == pytest.approx(want[0]) and cmd[2] == pytest.approx(want[1])
+    ctx = {}
+    capped.start(at, ctx)
+    assert capped.command(up_close, low, ctx)[2] == 0.0 and ctx["close_z"] == low[2]  # below the start: its own
+    with pytest.raises(ConfigurationError, match="lift_close_cap"):
+        replace(can, lift_close_cap=True, lift_close_hold=0.0)
+    ap = argparse.ArgumentParser()
+    add_phase_options(ap)
+    assert phase_overrides(ap.parse_args(["--lift-close-cap", "on"])) == {"lift_close_cap": True}
+    assert phase_overrides(ap.parse_args(["--lift-close-cap", "off"])) == {"lift_close_cap": False}
+    assert heldout_name("can", replace(can, lift_close_cap=True)) == "heldout_closecapon.csv"
+    assert heldout_name("can", can) == "heldout.csv"
+    with pytest.raises(SystemExit):
+        ap.parse_args(["--lift-close-cap", "yes"])
+    assert "--lift-close-cap: invalid on_off value: 'yes'" in capsys.readouterr().err
+
+
 def test_lift_close_off_restores_the_runs_made_before_fix_33(capsys):
     """``--lift-close off`` (``study.close_edge``, ``phase_overrides``): no in-place close and no
     height hold, Can's lift before fix 33; a number is an edge; anything else is refused by name."""
