@@ -10,7 +10,8 @@ Methods (see docs/robosuite_study.md):
   counted on the x-axis (``train_steps``), the new-phase steps separately (``sampled_steps``).
 - ``recycle`` (can): the reach and lift models are the can's samples plus the block's (Lift's)
   at the pairs the can has not sampled (``tasks.phase_data``, ``refine``): fine-tuned, as the
-  paper's recycling, not frozen.
+  paper's recycling, not frozen; with ``--recycle-order on`` (fix 36) the explorer explores
+  on the can's own samples and only breaks its ties by those models.
 
 Resumable: every episode is written atomically to ``OUT/<task>/<method>/seed_K/episodes/``
 as it ends, every checkpoint to ``curve.csv``; running the same command again continues
@@ -138,6 +139,8 @@ PHASE_OPTIONS = (
      "began with GAIN (Can's default 2; 0: z 0 sent)"),
     ("--lift-close-cap", "lift_close_cap", on_off, "on|off", "the held height at most the hand's at the "
      "lift's start (fix 34; default off)"),
+    ("--recycle-order", "recycle_order", on_off, "on|off", "recycle's explorer on the can's own samples, its "
+     "ties broken by the recycled models (fix 36; default off)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -164,8 +167,9 @@ def undefined(task: str, method: str) -> bool:
     return method == "reuse" and task not in ("stack", "can") or method == "recycle" and task != "can"
 
 
-def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict, tuple]:
-    """(model sources per phase, frozen phases whose own samples are not used)."""
+def sources_for(method: str, task: str, lift: TaskSamples | None, order: bool = False) -> tuple[dict, tuple]:
+    """(model sources per phase, frozen phases whose own samples are not used); ``order``
+    (``TaskSpec.recycle_order``, read by recycle only): mode ``"order"`` for ``"refine"``."""
     if method in ("compositional", "baseline"):
         return {}, ()
     if lift is None:
@@ -177,7 +181,8 @@ def sources_for(method: str, task: str, lift: TaskSamples | None) -> tuple[dict,
     if method == "recycle":
         if task != "can":
             raise ConfigurationError(f"recycle is defined for can (the block's reach and lift refined with can samples), not {task!r}")
-        return {0: ("refine", lift), 1: ("refine", lift)}, ()
+        mode = "order" if order else "refine"
+        return {0: (mode, lift), 1: (mode, lift)}, ()
     raise ConfigurationError(f"unknown method {method!r} (compositional, baseline, reuse, recycle)")
 
 
@@ -192,7 +197,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     spec = spec or TASKS[task]
     exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
     phases = phases_for(spec)
-    sources, frozen = sources_for(method, task, lift)
+    sources, frozen = sources_for(method, task, lift, spec.recycle_order)
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
         raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "
@@ -392,7 +397,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         if upto is None and not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
         data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)  # a killed run's too
-        sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed))
+        sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed), spec.recycle_order)
         env = env_for(task, seed)
         try:
             r = evaluate(env, phases, data, sources, seed, n_eps, gamma, pessimism=spec.pessimism,
@@ -419,6 +424,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
          if spec.lift_close != d.lift_close else []) + \
         ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
         (["closecap" + ("on" if spec.lift_close_cap else "off")] if spec.lift_close_cap != d.lift_close_cap else []) + \
+        (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

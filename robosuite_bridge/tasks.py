@@ -107,6 +107,13 @@ class TaskSpec:
     """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
     at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
     the fingers to where reach delivered them (fix 34; docs, round 24)."""
+    recycle_order: bool = False
+    """Recycle only: the explorer (explore episodes, the evaluation fallback) estimates the
+    recycled phases from the task's own samples, as compositional's, and breaks its ties
+    (e.g. untried optimistic pairs) by the recycled models' Q (``phase_data`` mode
+    ``"order"``): the block's samples order the can's untried actions instead of ruling out
+    those they found poor; exploit episodes and evaluation keep the recycled models (fix 36;
+    docs, round 25)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -758,13 +765,14 @@ def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:
     samples re-indexed to phase i, which replace them (``src`` a TaskSamples: reuse); or
     another task's samples added to them (``("add", s)``), or added only at the (cell,
     action) pairs of phase i that ``data`` has not sampled (``("refine", s)``: recycle, the
-    task's own samples of a pair replace the source's)."""
+    task's own samples of a pair replace the source's; ``("order", s)`` the same models,
+    which ``PhaseExplorer`` uses only to break its ties)."""
     if src is None:
         return data
     if not isinstance(src, tuple):
         return src
     mode, s = src
-    if mode == "refine":
+    if mode in ("refine", "order"):
         def keys(d):
             m = d.phase == i
             return m, ph.cells(d.F[m]).astype(np.int64) * ph.n_actions + d.action[m]
@@ -917,16 +925,22 @@ class PhaseExplorer:
         self.random = [ph.random_actions() if hasattr(ph, "random_actions") else None for ph in phases]
         sources = sources or {}
         self.q: list[np.ndarray] = []
+        self.tie: list[np.ndarray | None] = []
         for i, ph in enumerate(phases):
-            est = phase_estimate(phase_data(data, sources.get(i), i, ph), i, ph)
+            src = sources.get(i)
             if isinstance(ph, ReachPhase):
                 prior = reach_prior(ph.d)
             elif nominal and hasattr(ph, "nominal_prior"):
                 prior = ph.nominal_prior()
             else:
                 prior = ("optimistic", ph.task_reward + 0.1)
-            V0 = None if warm is None else warm.q[i].max(axis=1)
-            self.q.append(explore_q(est, prior, ph.terminal_cells(), gamma, V0=V0))
+
+            def q_of(d, Q0, i=i, ph=ph, prior=prior):
+                V0 = None if Q0 is None else Q0.max(axis=1)
+                return explore_q(phase_estimate(d, i, ph), prior, ph.terminal_cells(), gamma, V0=V0)
+            ordered = isinstance(src, tuple) and src[0] == "order"
+            self.q.append(q_of(data if ordered else phase_data(data, src, i, ph), None if warm is None else warm.q[i]))
+            self.tie.append(q_of(phase_data(data, src, i, ph), None if warm is None else warm.tie[i]) if ordered else None)
 
     def act(self, i, cell, rng, epsilon=None):
         q = self.q[i][cell]
@@ -938,6 +952,10 @@ class PhaseExplorer:
             pick = np.flatnonzero(allowed[cell])
             return int(pick[rng.integers(len(pick))])
         best = np.flatnonzero(q >= q.max() - 1e-12)
+        tie = self.tie[i]
+        if tie is not None and len(best) > 1:
+            t = tie[cell, best]
+            best = best[t >= t.max() - 1e-12]
         return int(best[0]) if rng is None else int(rng.choice(best))
 
 

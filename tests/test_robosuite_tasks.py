@@ -277,6 +277,51 @@ def test_reuse_sources_replace_and_recycle_adds_or_refines(stack_data):
         build_task_models(rest, phases, {1: ("mix", half)})
 
 
+def test_recycle_order_explores_on_own_samples_and_breaks_ties_by_the_recycled_models(stack_data):
+    """Fix 36 (``TaskSpec.recycle_order``, source mode ``"order"``): the models are recycle's
+    (``"refine"``), the explorer's Q is the task's own, and among its tied actions it picks
+    those the recycled models' Q ranks best."""
+    from robosuite_bridge import study
+
+    phases = phases_for("stack")
+    half = stack_data.select(stack_data.episode < 20)
+    rest = stack_data.select(stack_data.episode >= 20)
+    a, b = build_task_models(rest, phases, {1: ("order", half)}), build_task_models(rest, phases, {1: ("refine", half)})
+    for ea, eb in zip(a.ests, b.ests):
+        np.testing.assert_array_equal(ea.pairs, eb.pairs)
+        assert (ea.counts != eb.counts).nnz == 0
+    own = PhaseExplorer(rest, phases, 0.95, 0.0)
+    rec = PhaseExplorer(rest, phases, 0.95, 0.0, sources={1: ("refine", half)})
+    ordered = PhaseExplorer(rest, phases, 0.95, 0.0, sources={1: ("order", half)}, warm=own)
+    np.testing.assert_allclose(ordered.q[1], own.q[1], atol=1e-5)  # warm start: the same fixed point
+    np.testing.assert_allclose(ordered.tie[1], rec.q[1], atol=1e-5)
+    assert ordered.tie[0] is None and ordered.tie[2] is None
+    rng = np.random.default_rng(0)
+    tied = differs = 0
+    for c in range(phases[1].n_cells):
+        q, t = ordered.q[1][c], ordered.tie[1][c]
+        best = np.flatnonzero(q >= q.max() - 1e-12)
+        want = set(best[t[best] >= t[best].max() - 1e-12].tolist())
+        got = {ordered.act(1, c, rng) for _ in range(30)}
+        assert got <= want and ordered.act(1, c, None) in want
+        tied += len(best) > 1 and len(want) < len(best)
+        r = rec.q[1][c]
+        differs += set(np.flatnonzero(r >= r.max() - 1e-12).tolist()).isdisjoint(best.tolist())
+    assert tied and differs  # the fixture has ties the block's samples break, and pairs recycle rules out
+    lift = TaskSamples.empty()
+    src, _ = study.sources_for("recycle", "can", lift, order=True)
+    assert [m for m, _ in src.values()] == ["order", "order"]
+    assert study.sources_for("compositional", "can", None, order=True) == ({}, ())
+    can = TASKS["can"]
+    assert can.recycle_order is False
+    assert study.heldout_name("can", replace(can, recycle_order=True)) == "heldout_orderon.csv"
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--recycle-order", "on"])) == {"recycle_order": True}
+
+
 def test_can_chain_has_transport_and_four_components():
     phases = phases_for("can")
     assert [p.name for p in phases] == ["reach", "lift", "transport", "place"]
