@@ -603,13 +603,24 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
 def test_the_authors_finals_are_the_issues_numbers():
     """The issue's finals (Stack 0.91, Nut 0.96, Can 0.98; baselines 0.33, 0.19, 0.46) are the
     authors' 5-seed means over their last five checkpoints (``study.AUTHORS_FINAL``), from the
-    shipped curves; their last steps alone differ (0.93, 0.98, 1.00; 0.30, 0.20, 0.44)."""
+    shipped curves; their last steps alone differ (0.93, 0.98, 1.00; 0.30, 0.20, 0.44).
+    Read from ``tests/data/anchor_finals.csv``, every seed's rows of those runs' last five
+    checkpoints cut from the shipped file (so a clone without ``../shared`` runs it too),
+    and checked against the shipped file where it is."""
+    from pathlib import Path
+
     from catmdp import plot
     from robosuite_bridge import study
 
-    if not plot.ANCHORS_CSV.exists():
-        pytest.skip(f"no authors' curves at {plot.ANCHORS_CSV}")
-    anchors = plot.load_anchor_curves(plot.ANCHORS_CSV)
+    anchors = plot.load_anchor_curves(Path(__file__).parent / "data" / "anchor_finals.csv")
+    if plot.ANCHORS_CSV.exists():
+        full = plot.load_anchor_curves(plot.ANCHORS_CSV, runs=list(anchors))
+        for run, (steps, y, n, counts) in anchors.items():
+            fs, fy, fn, fc = full[run]
+            np.testing.assert_array_equal(steps, fs[-study.AUTHORS_FINAL:])
+            np.testing.assert_array_equal(y, fy[-study.AUTHORS_FINAL:])
+            np.testing.assert_array_equal(counts, fc[-study.AUTHORS_FINAL:])
+            assert len(steps) == study.AUTHORS_FINAL and (n == 5).all()
     issue = {("stack", "compositional"): 0.91, ("nut", "compositional"): 0.96, ("can", "compositional"): 0.98,
              ("stack", "baseline"): 0.33, ("nut", "baseline"): 0.19, ("can", "baseline"): 0.46}
     last = {}
