@@ -290,6 +290,11 @@ class LiftPhase(_Phase):
     brake_steps: int = 4
     name: str = "lift"
 
+    def __post_init__(self):
+        if self.close_cap and not self.d.close_hold_gain:
+            raise ConfigurationError("LiftPhase close_cap caps the height close_hold_gain servoes to; its "
+                                     f"discretizer's close_hold_gain is {self.d.close_hold_gain!r}")
+
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells)
     n_actions = property(lambda s: s.d.n_actions)

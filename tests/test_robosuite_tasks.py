@@ -1376,6 +1376,8 @@ def test_the_capped_close_holds_no_higher_than_the_lift_started(capsys):
     assert capped.command(up_close, low, ctx)[2] == 0.0 and ctx["close_z"] == low[2]  # below the start: its own
     with pytest.raises(ConfigurationError, match="lift_close_cap"):
         replace(can, lift_close_cap=True, lift_close_hold=0.0)
+    with pytest.raises(ConfigurationError, match="close_hold_gain is 0.0"):  # built directly, not via a spec
+        LiftPhase(close_cap=True)
     ap = argparse.ArgumentParser()
     add_phase_options(ap)
     assert phase_overrides(ap.parse_args(["--lift-close-cap", "on"])) == {"lift_close_cap": True}
