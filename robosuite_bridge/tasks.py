@@ -148,11 +148,10 @@ class TaskSpec:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
-        if self.lift_close is not None or self.lift_close_hold:
-            LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold)  # validates them
-        if self.lift_close_cap and not self.lift_close_hold:
-            raise ConfigurationError(f"task {self.name!r}: lift_close_cap caps the height lift_close_hold servoes to; "
-                                     "it needs lift_close_hold > 0")
+        if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap:  # validated where they live
+            d = LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold)
+            if self.lift_close_cap:  # no spec of TASKS sets it: LiftPhase, defined below, exists by then
+                LiftPhase(d=d, close_cap=True)
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -292,8 +291,8 @@ class LiftPhase(_Phase):
 
     def __post_init__(self):
         if self.close_cap and not self.d.close_hold_gain:
-            raise ConfigurationError("LiftPhase close_cap caps the height close_hold_gain servoes to; its "
-                                     f"discretizer's close_hold_gain is {self.d.close_hold_gain!r}")
+            raise ConfigurationError("LiftPhase close_cap (TaskSpec.lift_close_cap) caps the height close_hold_gain "
+                                     f"(TaskSpec.lift_close_hold) servoes to; its close_hold_gain is {self.d.close_hold_gain!r}")
 
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells)
