@@ -66,6 +66,8 @@ AUTHORS_FINAL = 5
 evaluation checkpoints (2,000 steps apart): it reproduces every final of the issue to two
 decimals (Stack 0.91, Nut 0.96, Can 0.98; baselines 0.33, 0.19, 0.46), which their last step
 alone does not (0.93, 0.98, 1.00; 0.30, 0.20, 0.44)."""
+LEVELS = (0.5, 0.7, 0.9)
+"""The mean success levels ``savings`` compares methods at (0.9: the issue's target level)."""
 LEGACY_LIFT = "/tmp/robosuite_lift_hold/seed_0/samples"
 HELDOUT = (7, 2_000_000)
 """Held-out placements ``[7, 2_000_000 + j]``: disjoint from every seed's evaluation
@@ -491,6 +493,16 @@ def success_interval(wins: int, n: int, level: float = 0.95) -> tuple[float, flo
     return float(ci.low), float(ci.high)
 
 
+def first_reaching(steps, mean, levels=LEVELS) -> dict:
+    """{level: the first of ``steps`` whose ``mean`` success is at least level (None: never)};
+    means are averages of rates of 10 or 20 episodes, compared with a 1e-9 tolerance."""
+    out = {}
+    for level in levels:
+        hit = np.flatnonzero(np.asarray(mean) >= level - 1e-9)
+        out[level] = int(steps[hit[0]]) if len(hit) else None
+    return out
+
+
 def summary(rows, anchors: dict | None = None) -> list[dict]:
     """Per (task, method): the mean over seeds at each checkpoint ordinal (checkpoint k of
     every seed; steps = the largest of the seeds' step counts there, so "first >= 0.9" is
@@ -502,7 +514,8 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
     ``final_episodes`` with an exact (Clopper-Pearson) 95% interval ``final_ci``, against
     the authors' episodes pooled over those last checkpoints and seeds, and ``p_below``: the
     one-sided Fisher exact test's p-value that our success rate is below theirs (small = a
-    real shortfall, not evaluation noise)."""
+    real shortfall, not evaluation noise).  ``means`` (and ``authors_means``) keep the
+    (steps, mean) curve for ``savings``."""
     if anchors is None:
         from catmdp.plot import load_anchor_curves
 
@@ -524,19 +537,17 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
         cp = np.array([sorted(v)[:k] for v in per.values()])  # (seed, checkpoint, (steps, success, episodes))
         steps, succ = cp[:, :, 0].max(axis=0).astype(np.int64), cp[:, :, 1]
         mean = succ.mean(axis=0)
-        hit = np.flatnonzero(mean >= 0.9 - 1e-9)
         n = int(cp[:, -1, 2].sum())
         wins = int(np.rint(cp[:, -1, 1] @ cp[:, -1, 2]))
         row = {"task": task, "method": method, "seeds": len(per), "steps": int(steps[-1]),
                "curve": " ".join(f"{s}:{m:.2f}" for s, m in zip(steps, mean)),
-               "first_0.9": int(steps[hit[0]]) if len(hit) else None,
+               "first_0.9": first_reaching(steps, mean, (0.9,))[0.9], "means": (steps, mean),
                "final_mean": float(mean[-1]), "final_std": float(succ[:, -1].std()),
                "final_wins": wins, "final_episodes": n, "final_ci": success_interval(wins, n)}
         run = ANCHOR_RUNS.get(task, {}).get(method)
         if run in anchors:
             x, y, _, counts = anchors[run]
-            a_hit = np.flatnonzero(y >= 0.9 - 1e-9)
-            row.update(authors_run=run, authors_first_0_9=int(x[a_hit[0]]) if len(a_hit) else None,
+            row.update(authors_run=run, authors_first_0_9=first_reaching(x, y, (0.9,))[0.9], authors_means=(x, y),
                        authors_final=float(y[-AUTHORS_FINAL:].mean()), authors_last=float(y[-1]))
             if counts is not None:
                 a_wins, a_n = (int(c) for c in counts[-AUTHORS_FINAL:].sum(axis=0))
@@ -569,6 +580,50 @@ def summary_markdown(table: list[dict]) -> str:
                  f"{r['final_mean']:.2f} +- {r['final_std']:.2f} ({r['steps']:,})",
                  f"{r['authors_final']:.2f} ({r['authors_last']:.2f})" if a else "-",
                  ("yes" if r["met"] else "no") if "met" in r else "-", pooled]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def savings(table: list[dict], levels=LEVELS) -> list[dict]:
+    """The issue's "how many steps recycling saves" (and reuse): for every ``summary`` row
+    of a method that starts from Lift's samples, per mean success level, the first
+    checkpoint each of it and the same task's compositional row reaches it, and
+    ``saved`` = compositional's steps - the method's (negative: it costs steps; None: one
+    never reaches it), ours and the authors'.  Ours are resolved to the eval interval (5,000
+    steps in the study), theirs to 2,000; the seeds are each row's (pair them by --seed0)."""
+    comp = {r["task"]: r for r in table if r["method"] == "compositional"}
+    out = []
+    for r in table:
+        c = comp.get(r["task"])
+        if r["method"] not in ("reuse", "recycle") or c is None:
+            continue
+        for level in levels:
+            row = {"task": r["task"], "method": r["method"], "level": level, "seeds": (c["seeds"], r["seeds"])}
+            for who, key in (("ours", "means"), ("authors", "authors_means")):
+                if key in r and key in c:
+                    a, b = (first_reaching(x[key][0], x[key][1], (level,))[level] for x in (c, r))
+                    row.update({f"{who}_compositional": a, f"{who}_method": b,
+                                f"{who}_saved": None if a is None or b is None else a - b})
+            out.append(row)
+    return out
+
+
+def savings_markdown(rows: list[dict]) -> str:
+    """``savings`` as a markdown table (saved as steps and as a share of compositional's; the
+    seeds of both rows, which the comparison pairs only when they are the same seeds)."""
+    def n(v):
+        return "never" if v is None else f"{int(v):,}"
+
+    def saved(r, who):
+        d, a = r.get(f"{who}_saved"), r.get(f"{who}_compositional")
+        return "-" if d is None else f"{d:,} ({d / a:.0%})" if a else f"{d:,}"
+    lines = ["| task | method | seeds (compositional / method) | mean level | ours: compositional | ours: method | "
+             "ours: saved | authors: compositional | authors: method | authors: saved |", "|" + " --- |" * 10]
+    for r in rows:
+        cells = [r["task"], r["method"], "{} / {}".format(*r["seeds"]), f"{r['level']:.2f}"]
+        for who in ("ours", "authors"):
+            cells += ([n(r[f"{who}_compositional"]), n(r[f"{who}_method"]), saved(r, who)]
+                      if f"{who}_saved" in r else ["-", "-", "-"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -692,7 +747,11 @@ def main(argv=None) -> int:
         return 0
     if a.summary:
         every = collect(out, a.curves)
-        text = summary_markdown(summary([r for r in every if r["task"] in tasks and r["method"] in methods]))
+        table = summary([r for r in every if r["task"] in tasks and r["method"] in methods])
+        text = summary_markdown(table)
+        if saved := savings(table):
+            text += "\n\nSteps saved against compositional (first checkpoint of each mean level):\n\n" + \
+                savings_markdown(saved)
         atomic_write_bytes(out / "summary.md", (text + "\n").encode())
         print(text)
         _outputs(out, every, tasks)  # every curve of OUT: a summary of a subset does not drop the rest

@@ -600,6 +600,39 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     assert study.summary(rows, anchors)[1]["met"] is False
 
 
+def test_savings_are_the_steps_between_first_mean_levels_of_a_method_and_compositional():
+    """``study.savings``: per level, the first checkpoint at which each method's mean over
+    seeds reaches it; saved = compositional's steps - the method's (negative: it costs steps),
+    for ours and for the authors' runs; a level either never reaches is not a saving."""
+    from robosuite_bridge import study
+
+    def row(method, seed, steps, succ):
+        return {"task": "can", "method": method, "seed": seed, "train_steps": steps, "success_rate": succ,
+                "eval_episodes": 10}
+    comp = [(5000, 0.2, 0.4), (10000, 0.6, 0.6), (15000, 0.8, 0.9), (20000, 1.0, 0.9)]
+    rec = [(5000, 0.6, 0.5), (10000, 0.7, 0.8), (15000, 0.8, 0.8), (20000, 0.8, 1.0)]
+    rows = [row(m, s, st, v[s]) for m, pts in (("compositional", comp), ("recycle", rec))
+            for st, *v in pts for s in (0, 1)]
+    rows += [row("baseline", 0, 5000, 0.0)]
+    x = np.array([0, 100000, 200000, 300000])
+    anchors = {"CompPickPlaceCan-v1": (x, np.array([0.0, 0.5, 0.7, 0.95]), None, None),
+               "CompPickPlaceCan-v1-recycle": (x, np.array([0.6, 0.8, 0.9, 0.9]), None, None)}
+    got = study.savings(study.summary(rows, anchors), levels=(0.5, 0.7, 0.9, 0.95))
+    assert [(r["task"], r["method"], r["seeds"]) for r in got] == [("can", "recycle", (2, 2))] * 4
+    by = {r["level"]: r for r in got}
+    # ours: compositional's means 0.3 / 0.6 / 0.85 / 0.95, recycle's 0.55 / 0.75 / 0.8 / 0.9
+    assert (by[0.5]["ours_compositional"], by[0.5]["ours_method"], by[0.5]["ours_saved"]) == (10000, 5000, 5000)
+    assert (by[0.7]["ours_compositional"], by[0.7]["ours_method"], by[0.7]["ours_saved"]) == (15000, 10000, 5000)
+    assert (by[0.9]["ours_compositional"], by[0.9]["ours_method"], by[0.9]["ours_saved"]) == (20000, 20000, 0)
+    assert by[0.95]["ours_method"] is None and by[0.95]["ours_saved"] is None
+    # the authors': compositional 100k / 200k / 300k / 300k, recycle 0 / 100k / 200k / never
+    assert [by[v]["authors_saved"] for v in (0.5, 0.7, 0.9, 0.95)] == [100000, 100000, 100000, None]
+    text = study.savings_markdown(got)
+    assert "| can | recycle | 2 / 2 | 0.50 | 10,000 | 5,000 | 5,000 (50%) | 100,000 | 0 | 100,000 (100%) |" in text
+    assert "| can | recycle | 2 / 2 | 0.95 | 20,000 | never | - | 300,000 | never | - |" in text
+    assert study.savings(study.summary([r for r in rows if r["method"] != "compositional"], anchors)) == []
+
+
 def test_the_authors_finals_are_the_issues_numbers():
     """The issue's finals (Stack 0.91, Nut 0.96, Can 0.98; baselines 0.33, 0.19, 0.46) are the
     authors' 5-seed means over their last five checkpoints (``study.AUTHORS_FINAL``), from the
