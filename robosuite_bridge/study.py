@@ -143,6 +143,8 @@ PHASE_OPTIONS = (
      "lift's start (fix 34; default off)"),
     ("--recycle-order", "recycle_order", on_off, "on|off", "recycle's explorer on the can's own samples, its "
      "ties broken by the recycled models (fix 36; default off)"),
+    ("--recycle-exploit", "recycle_exploit", on_off, "on|off", "recycle's explore episodes run the recycled "
+     "phases by the exploit policy, exploring only the can's own phases (fix 37; default off)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -200,6 +202,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
     phases = phases_for(spec)
     sources, frozen = sources_for(method, task, lift, spec.recycle_order)
+    settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
         raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "
@@ -260,9 +263,10 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
             else:
                 ex = PhaseExplorer(data, phases, gamma, epsilon, sources=sources, warm=ex)
                 act = lambda i, c, x=ex, r=rng: x.act(i, c, r)  # noqa: E731
-                if exploit:
+                if exploit or settle:
                     greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, spec.pessimism)
-                    act = exploit_policy(greedy, lambda i, c, p=pol: p.values[i][c], act)
+                    known = exploit_policy(greedy, lambda i, c, p=pol: p.values[i][c], act)
+                    act = known if exploit else settled(known, act, settle)
                 ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
@@ -284,6 +288,14 @@ def frontier(greedy, value, explore):
     never explored (0.0 success up to 30k)."""
     def choose(*state):
         return greedy(*state) if value(*state) > 0 else explore(*state)
+    return choose
+
+
+def settled(known, explore, phases):
+    """Fix 37's explore episodes (``TaskSpec.recycle_exploit``): the recycled ``phases`` act
+    by ``known``, the exploit episodes' policy, the others by ``explore``."""
+    def choose(i, c):
+        return known(i, c) if i in phases else explore(i, c)
     return choose
 
 

@@ -114,6 +114,12 @@ class TaskSpec:
     ``"order"``): the block's samples order the can's untried actions instead of ruling out
     those they found poor; exploit episodes and evaluation keep the recycled models (fix 36;
     docs, round 25)."""
+    recycle_exploit: bool = False
+    """Recycle only: in explore episodes too, the recycled phases act by the exploit
+    episodes' policy (``study.settled``: the composite optimum of the recycled models where
+    it knows a path, the explorer elsewhere), and only the task's own phases explore: the
+    recycled skill is fine-tuned on the policy it gives, as the paper's recycling fine-tunes a
+    trained policy (fix 37; docs, round 26)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.

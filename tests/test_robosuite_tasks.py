@@ -322,6 +322,34 @@ def test_recycle_order_explores_on_own_samples_and_breaks_ties_by_the_recycled_m
     assert study.phase_overrides(ap.parse_args(["--recycle-order", "on"])) == {"recycle_order": True}
 
 
+def test_recycle_exploit_runs_the_recycled_phases_by_the_exploit_policy(tmp_path, monkeypatch, stack_data):
+    """Fix 37 (``TaskSpec.recycle_exploit``): explore episodes also build the exploit policy,
+    and ``settled`` lets it act in the recycled phases (reach, lift) only; off, the explore
+    episodes never build it."""
+    from robosuite_bridge import study
+
+    assert TASKS["can"].recycle_exploit is False
+    known, explore = (lambda i, c: 100 + c), (lambda i, c: -c)
+    choose = study.settled(known, explore, (0, 1))
+    assert [choose(0, 3), choose(1, 4), choose(2, 5), choose(3, 6)] == [103, 104, -5, -6]
+    calls = []
+    real = study.greedy_chooser
+    monkeypatch.setattr(study, "greedy_chooser", lambda *a, **k: calls.append(1) or real(*a, **k))
+    lift = stack_data.select(stack_data.phase < 2)
+    env = FakeStack(goal=(0.05, 0.3, TABLE + 0.2), can=True)
+    for on in (False, True):
+        monkeypatch.setitem(study.TASKS, "can", replace(study.TASKS["can"], recycle_exploit=on))
+        calls.clear()
+        study.run("can", "recycle", 0, 300, tmp_path / str(on), 300, 1, lift=lift, env=env, log=lambda *_: None)
+        n_eps = len(list((tmp_path / str(on) / "can" / "recycle" / "seed_0" / "episodes").glob("*.npz")))
+        assert n_eps >= 4 and len(calls) == 1 + (n_eps if on else n_eps // 2)  # + the one evaluation
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--recycle-exploit", "on"])) == {"recycle_exploit": True}
+
+
 def test_can_chain_has_transport_and_four_components():
     phases = phases_for("can")
     assert [p.name for p in phases] == ["reach", "lift", "transport", "place"]
