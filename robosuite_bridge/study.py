@@ -574,10 +574,14 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
     return out
 
 
+def steps_text(v) -> str:
+    """A step count in a markdown table: ``12,345``, or ``never`` for None."""
+    return "never" if v is None else f"{int(v):,}"
+
+
 def summary_markdown(table: list[dict]) -> str:
     """``summary`` as a markdown table (the one in docs/robosuite_study.md)."""
-    def n(v):
-        return "never" if v is None else f"{int(v):,}"
+    n = steps_text
     lines = ["| task | method | seeds | ours: first mean >= 0.9 | authors: first >= 0.9 | target | "
              f"ours: final mean +- std (steps) | authors: final, last {AUTHORS_FINAL} checkpoints (last) | met? | "
              "final episodes: ours [95% CI] "
@@ -623,8 +627,7 @@ def savings(table: list[dict], levels=LEVELS) -> list[dict]:
 def savings_markdown(rows: list[dict]) -> str:
     """``savings`` as a markdown table (saved as steps and as a share of compositional's; the
     seeds of both rows, which the comparison pairs only when they are the same seeds)."""
-    def n(v):
-        return "never" if v is None else f"{int(v):,}"
+    n = steps_text
 
     def saved(r, who):
         d, a = r.get(f"{who}_saved"), r.get(f"{who}_compositional")
