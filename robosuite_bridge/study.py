@@ -613,13 +613,14 @@ def savings(table: list[dict], levels=LEVELS) -> list[dict]:
         c = comp.get(r["task"])
         if r["method"] not in ("reuse", "recycle") or c is None:
             continue
+        firsts = {who: [first_reaching(x[key][0], x[key][1], levels) for x in (c, r)]
+                  for who, key in (("ours", "means"), ("authors", "authors_means")) if key in r and key in c}
         for level in levels:
             row = {"task": r["task"], "method": r["method"], "level": level, "seeds": (c["seeds"], r["seeds"])}
-            for who, key in (("ours", "means"), ("authors", "authors_means")):
-                if key in r and key in c:
-                    a, b = (first_reaching(x[key][0], x[key][1], (level,))[level] for x in (c, r))
-                    row.update({f"{who}_compositional": a, f"{who}_method": b,
-                                f"{who}_saved": None if a is None or b is None else a - b})
+            for who, (fc, fm) in firsts.items():
+                a, b = fc[level], fm[level]
+                row.update({f"{who}_compositional": a, f"{who}_method": b,
+                            f"{who}_saved": None if a is None or b is None else a - b})
             out.append(row)
     return out
 
