@@ -133,8 +133,7 @@ def main(argv=None) -> int:
         return TaskSamples.load(path)
 
     def sources(seed):  # sources_for gives compositional {}; only reuse and recycle read Lift samples
-        return sources_for(a.method, a.task, lift_samples_for(a.method, a.lift_samples, a.out, seed),
-                           spec.recycle_order)[0]
+        return sources_for(a.method, a.task, lift_samples_for(a.method, a.lift_samples, a.out, seed), spec)[0]
     if a.what == "release":
         runs_data = [samples(s) for s in range(a.seed0, a.seed0 + a.seeds)]
         parts = [release_offsets(d, phases) for d in runs_data]

@@ -145,6 +145,8 @@ PHASE_OPTIONS = (
      "ties broken by the recycled models (fix 36; default off)"),
     ("--recycle-exploit", "recycle_exploit", on_off, "on|off", "recycle's explore episodes run the recycled "
      "phases by the exploit policy, exploring only the can's own phases (fix 37; default off)"),
+    ("--recycle-reach", "recycle_reach", on_off, "on|off", "recycle's reach refined with the block's samples "
+     "too (default on); off: the lift alone recycled, reach from the can's own samples (fix 38)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -171,9 +173,10 @@ def undefined(task: str, method: str) -> bool:
     return method == "reuse" and task not in ("stack", "can") or method == "recycle" and task != "can"
 
 
-def sources_for(method: str, task: str, lift: TaskSamples | None, order: bool = False) -> tuple[dict, tuple]:
-    """(model sources per phase, frozen phases whose own samples are not used); ``order``
-    (``TaskSpec.recycle_order``, read by recycle only): mode ``"order"`` for ``"refine"``."""
+def sources_for(method: str, task: str, lift: TaskSamples | None, spec: TaskSpec | None = None) -> tuple[dict, tuple]:
+    """(model sources per phase, frozen phases whose own samples are not used).  Recycle
+    reads ``spec`` (default ``TASKS[task]``): ``recycle_order``, mode ``"order"`` for
+    ``"refine"``; ``recycle_reach`` False, the lift alone recycled."""
     if method in ("compositional", "baseline"):
         return {}, ()
     if lift is None:
@@ -185,8 +188,9 @@ def sources_for(method: str, task: str, lift: TaskSamples | None, order: bool = 
     if method == "recycle":
         if task != "can":
             raise ConfigurationError(f"recycle is defined for can (the block's reach and lift refined with can samples), not {task!r}")
-        mode = "order" if order else "refine"
-        return {0: (mode, lift), 1: (mode, lift)}, ()
+        spec = spec or TASKS[task]
+        mode = "order" if spec.recycle_order else "refine"
+        return {i: (mode, lift) for i in ((0, 1) if spec.recycle_reach else (1,))}, ()
     raise ConfigurationError(f"unknown method {method!r} (compositional, baseline, reuse, recycle)")
 
 
@@ -201,7 +205,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     spec = spec or TASKS[task]
     exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
     phases = phases_for(spec)
-    sources, frozen = sources_for(method, task, lift, spec.recycle_order)
+    sources, frozen = sources_for(method, task, lift, spec)
     settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
@@ -411,7 +415,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         if upto is None and not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
         data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)  # a killed run's too
-        sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed), spec.recycle_order)
+        sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed), spec)
         env = env_for(task, seed)
         try:
             r = evaluate(env, phases, data, sources, seed, n_eps, gamma, pessimism=spec.pessimism,
@@ -439,6 +443,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
         (["closecap" + ("on" if spec.lift_close_cap else "off")] if spec.lift_close_cap != d.lift_close_cap else []) + \
         (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
+        (["recyclereach" + ("on" if spec.recycle_reach else "off")] if spec.recycle_reach != d.recycle_reach else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

@@ -120,6 +120,11 @@ class TaskSpec:
     it knows a path, the explorer elsewhere), and only the task's own phases explore: the
     recycled skill is fine-tuned on the policy it gives, as the paper's recycling fine-tunes a
     trained policy (fix 37; docs, round 26)."""
+    recycle_reach: bool = True
+    """Recycle only: reach is recycled too (the block's reach samples refine the can's, as
+    its lift's); False: only the lift is, as the issue words recycling ("the lift model
+    learned on the block is refined with can samples"), and reach is estimated from the
+    can's own samples alone, as compositional's (fix 38; docs, round 27)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.

@@ -309,10 +309,10 @@ def test_recycle_order_explores_on_own_samples_and_breaks_ties_by_the_recycled_m
         differs += set(np.flatnonzero(r >= r.max() - 1e-12).tolist()).isdisjoint(best.tolist())
     assert tied and differs  # the fixture has ties the block's samples break, and pairs recycle rules out
     lift = TaskSamples.empty()
-    src, _ = study.sources_for("recycle", "can", lift, order=True)
-    assert [m for m, _ in src.values()] == ["order", "order"]
-    assert study.sources_for("compositional", "can", None, order=True) == ({}, ())
     can = TASKS["can"]
+    src, _ = study.sources_for("recycle", "can", lift, replace(can, recycle_order=True))
+    assert [m for m, _ in src.values()] == ["order", "order"]
+    assert study.sources_for("compositional", "can", None, replace(can, recycle_order=True)) == ({}, ())
     assert can.recycle_order is False
     assert study.heldout_name("can", replace(can, recycle_order=True)) == "heldout_orderon.csv"
     import argparse
@@ -348,6 +348,33 @@ def test_recycle_exploit_runs_the_recycled_phases_by_the_exploit_policy(tmp_path
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
     assert study.phase_overrides(ap.parse_args(["--recycle-exploit", "on"])) == {"recycle_exploit": True}
+
+
+def test_recycle_reach_off_recycles_the_lift_alone(stack_data):
+    """Fix 38 (``TaskSpec.recycle_reach`` False): only the lift is refined with the block's
+    samples; reach's model is the task's own, as compositional's."""
+    from robosuite_bridge import study
+
+    can = TASKS["can"]
+    assert can.recycle_reach is True
+    half = stack_data.select(stack_data.episode < 20)
+    rest = stack_data.select(stack_data.episode >= 20)
+    src, frozen = study.sources_for("recycle", "can", half, replace(can, recycle_reach=False))
+    assert frozen == () and list(src) == [1] and src[1][0] == "refine" and src[1][1] is half
+    both, _ = study.sources_for("recycle", "can", half, can)
+    phases = phases_for("stack")
+    own, lift_only, recycled = (build_task_models(rest, phases, s) for s in ({}, src, both))
+
+    def same(a, b):
+        return np.array_equal(a.pairs, b.pairs) and (a.counts != b.counts).nnz == 0
+    assert same(lift_only.ests[0], own.ests[0]) and not same(recycled.ests[0], own.ests[0])
+    assert same(lift_only.ests[1], recycled.ests[1]) and not same(lift_only.ests[1], own.ests[1])
+    assert study.heldout_name("can", replace(can, recycle_reach=False)) == "heldout_recyclereachoff.csv"
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--recycle-reach", "off"])) == {"recycle_reach": False}
 
 
 def test_can_chain_has_transport_and_four_components():
