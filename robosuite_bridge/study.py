@@ -11,7 +11,8 @@ Methods (see docs/robosuite_study.md):
 - ``recycle`` (can): the reach and lift models are the can's samples plus the block's (Lift's)
   at the pairs the can has not sampled (``tasks.phase_data``, ``refine``): fine-tuned, as the
   paper's recycling, not frozen; with ``--recycle-order on`` (fix 36) the explorer explores
-  on the can's own samples and only breaks its ties by those models.
+  on the can's own samples and only breaks its ties by those models; with ``--recycle-reach
+  off`` (fix 38) only the lift is recycled.
 
 Resumable: every episode is written atomically to ``OUT/<task>/<method>/seed_K/episodes/``
 as it ends, every checkpoint to ``curve.csv``; running the same command again continues
