@@ -124,7 +124,8 @@ class TaskSpec:
     """Recycle only: reach is recycled too (the block's reach samples refine the can's, as
     its lift's); False: only the lift is, as the issue words recycling ("the lift model
     learned on the block is refined with can samples"), and reach is estimated from the
-    can's own samples alone, as compositional's (fix 38; docs, round 27)."""
+    can's own samples alone, as compositional's (fix 38, not kept: behind the default at
+    10k-20k on both draws; docs, round 27)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
