@@ -28,7 +28,12 @@
     # object early (the lift's abort within --early steps)
     python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 [--rows speed=0.03,0.06] [--cols dz=0,0.005]
 
-``release``, ``theorem3`` and ``lift`` read samples only (no simulator); ``trace``, ``drop`` and
+    # where a phase's (cell, action) pairs went in a run's samples (or in the Lift samples it
+    # recycles, --source lift): stayed, reached the goal; --xy: by the hand's distance from the axis
+    python benchmarks/robosuite_diagnose.py pairs --out DIR --task can --method recycle --seed 1 \
+        --phase 0 --pairs 603:-z*1,604:-z*1 [--xy 0,0.004,0.007,0.01,0.02] [--source lift]
+
+``release``, ``theorem3``, ``lift`` and ``pairs`` read samples only (no simulator); ``trace``, ``drop`` and
 ``grasp`` run robosuite.
 """
 
@@ -50,6 +55,7 @@ from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
     lift_starts,
     lift_table,
+    pair_outcomes,
     raised_and_held,
     release_ends,
     release_offsets,
@@ -73,7 +79,7 @@ from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "theorem3", "lift"))
+    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "theorem3", "lift", "pairs"))
     ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -113,6 +119,12 @@ def main(argv=None) -> int:
     ap.add_argument("--ends", type=float, default=None, metavar="R",
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
                          "object's dz to the goal after their last place step")
+    ap.add_argument("--pairs", default=None, metavar="CELL:ACTION,...",
+                    help="pairs: the (cell, action) pairs of --phase, actions by name (603:-z*1,604:-z*1)")
+    ap.add_argument("--xy", default=None, metavar="E1,E2,...",
+                    help="pairs: also by the hand's xy distance from the object's axis, these bin edges (m)")
+    ap.add_argument("--source", choices=("own", "lift"), default="own",
+                    help="pairs: the run's own samples, or the Lift samples it recycles (binned by its cells)")
     a = ap.parse_args(argv)
     if a.what in ("drop", "grasp"):
         return (drop if a.what == "drop" else grasp)(a)
@@ -164,6 +176,23 @@ def main(argv=None) -> int:
         bins = [(q, tuple(float(x) for x in e.split(",") if x)) for q, _, e in (b.partition("=") for b in (a.rows, a.cols))]
         for r in lift_table(starts, *bins):
             print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} lost {r['lost']:.3f}")
+        return 0
+    if a.what == "pairs":
+        P, i = phases[a.phase % len(phases)], a.phase % len(phases)
+        names = {P.action_name(k): k for k in range(P.n_actions)}
+        try:
+            pairs = [(int(c), names[n]) for c, _, n in (x.partition(":") for x in (a.pairs or "").split(",") if x)]
+        except (KeyError, ValueError):
+            ap.error(f"--pairs takes CELL:ACTION with {P.name}'s actions {sorted(names)}, got {a.pairs!r}")
+        if not pairs:
+            ap.error("pairs needs --pairs")
+        data = samples(a.seed) if a.source == "own" else lift_samples_for("recycle", a.lift_samples, a.out, a.seed)
+        edges = tuple(float(x) for x in a.xy.split(",")) if a.xy else ()
+        print(f"{a.task}/{a.method} seed {a.seed}, {a.source} samples, phase {P.name}:")
+        for r in pair_outcomes(data, i, P, pairs, edges):
+            band = "" if r["lo"] == -np.inf else f"  xy [{1000 * r['lo']:g}, {1000 * r['hi']:g}) mm"
+            print(f"  ({r['cell']}, {P.action_name(r['action'])}){band}: n={r['n']:4d} stay {r['stay']:.2f} "
+                  f"goal {r['goal']:.2f}")
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):

@@ -25,8 +25,31 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["lift_starts", "lift_table", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_grasp",
+__all__ = ["lift_starts", "lift_table", "pair_outcomes", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_grasp",
            "scripted_lift", "scripted_release", "trace_failures"]
+
+
+def pair_outcomes(data: TaskSamples, i: int, P, pairs, xy_edges=()) -> list[dict]:
+    """Where phase ``i``'s samples of each ``(cell, action)`` pair went (cells and actions of
+    ``P``, phase i of the task; ``data`` may be another task's samples, binned as recycle bins
+    them): ``n``, the fraction that stayed in the cell and the fraction that ended in a goal
+    cell; with ``xy_edges`` (m), the same per bin [e_k, e_k+1) of the hand's xy distance from
+    the object's axis at the sample, one row each (``lo``, ``hi``; the whole pair: -inf, inf)."""
+    m = data.phase == i
+    F, c, c2, act = data.F[m], P.cells(data.F[m]), P.cells(data.F2[m]), data.action[m]
+    goal = np.isin(c2, list(P.terminal_cells()))
+    r = np.hypot(*(F[:, HAND] - F[:, OBJ])[:, :2].T)
+    bands = [(-np.inf, np.inf)] + list(zip(xy_edges[:-1], xy_edges[1:]))
+    rows = []
+    for cell, a in pairs:
+        k = (c == cell) & (act == a)
+        for lo, hi in bands:
+            b = k & (r >= lo) & (r < hi)
+            n = int(b.sum())
+            rows.append({"cell": int(cell), "action": int(a), "lo": lo, "hi": hi, "n": n,
+                         "stay": float(np.mean(c2[b] == cell)) if n else float("nan"),
+                         "goal": float(np.mean(goal[b])) if n else float("nan")})
+    return rows
 
 
 def _released(data: TaskSamples, phases):

@@ -1045,6 +1045,46 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
                        for rel in won)
 
 
+def test_pair_outcomes_count_where_each_pairs_samples_went(tmp_path, capsys, stack_data):
+    """``diagnose.pair_outcomes`` (``robosuite_diagnose.py pairs``): per (cell, action) pair of a
+    phase, its samples, the fraction that stayed in the cell and that reached a goal cell, and
+    the same per band of the hand's xy distance from the object's axis (the bands partition it)."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import pair_outcomes
+    from robosuite_bridge.tasks import HAND, OBJ
+
+    P = phases_for("stack")[0]
+    m = stack_data.phase == 0
+    c, c2, act = P.cells(stack_data.F[m]), P.cells(stack_data.F2[m]), stack_data.action[m]
+    keys, n = np.unique(np.stack([c, act], 1), axis=0, return_counts=True)
+    (cell, a), = keys[[np.argmax(n)]]
+    leaves = keys[[np.argmax(np.where(keys[:, 0] != cell, n, 0))]]
+    edges = (0.0, 0.005, 0.02, np.inf)
+    rows = pair_outcomes(stack_data, 0, P, [(cell, a), tuple(leaves[0]), (10**6, 0)], edges)
+    whole, *bands = rows[:4]
+    k = (c == cell) & (act == a)
+    assert (whole["n"], whole["lo"]) == (k.sum(), -np.inf) and whole["n"] == n.max()
+    assert whole["stay"] == np.mean(c2[k] == cell)
+    assert whole["goal"] == np.mean(c2[k] == P.d.goal_cell)
+    assert sum(b["n"] for b in bands) == whole["n"]
+    r = np.hypot(*(stack_data.F[m][k][:, HAND] - stack_data.F[m][k][:, OBJ])[:, :2].T)
+    assert [b["n"] for b in bands] == [int(np.sum((r >= lo) & (r < hi))) for lo, hi in zip(edges[:-1], edges[1:])]
+    assert rows[4]["n"] > 0 and rows[4]["cell"] == leaves[0][0]
+    assert rows[-1]["n"] == 0 and np.isnan(rows[-1]["stay"])  # a pair never sampled
+    study_run = tmp_path / "stack" / "compositional" / "seed_0"
+    study_run.mkdir(parents=True)
+    stack_data.save(study_run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    name = P.action_name(int(a))
+    assert main(["pairs", "--out", str(tmp_path), "--task", "stack", "--phase", "0", "--pairs", f"{cell}:{name}"]) == 0
+    assert f"({cell}, {name}): n={whole['n']:4d} stay {whole['stay']:.2f}" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["pairs", "--out", str(tmp_path), "--task", "stack", "--phase", "0", "--pairs", f"{cell}:up"])
+    assert "reach's actions" in capsys.readouterr().err
+
+
 def test_diagnose_theorem3_and_trace_build_a_reuse_run_with_its_lift_samples(tmp_path, capsys, stack_data):
     """``--method reuse`` (or recycle) reads OUT/<task>/<method> and builds the run's models with
     its Lift samples, as the study evaluated them: the printed report is that model's, the
