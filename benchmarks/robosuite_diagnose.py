@@ -178,7 +178,8 @@ def main(argv=None) -> int:
             print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} lost {r['lost']:.3f}")
         return 0
     if a.what == "pairs":
-        P, i = phases[a.phase % len(phases)], a.phase % len(phases)
+        i = a.phase % len(phases)
+        P = phases[i]
         names = {P.action_name(k): k for k in range(P.n_actions)}
         try:
             pairs = [(int(c), names[n]) for c, _, n in (x.partition(":") for x in (a.pairs or "").split(",") if x)]
