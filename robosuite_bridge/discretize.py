@@ -30,7 +30,7 @@ import numpy as np
 
 from catmdp.errors import ConfigurationError
 
-__all__ = ["FEATURES", "Grid", "LiftDiscretizer", "ReachDiscretizer", "feature_index"]
+__all__ = ["FEATURES", "Grid", "LiftDiscretizer", "ReachDiscretizer", "feature_index", "reach_edges_z"]
 
 FEATURES = ("hand_x", "hand_y", "hand_z", "cube_x", "cube_y", "cube_z", "width", "grip_cmd", "table_z",
             "hand_vx", "hand_vy", "hand_vz")
@@ -124,6 +124,14 @@ class Grid:
 
 _XY = (-0.10, -0.05, -0.03, -0.02, -0.01, 0.01, 0.02, 0.03, 0.05, 0.10)
 _Z = (-0.02, -0.01, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.17)
+
+
+def reach_edges_z(top: float) -> tuple[float, ...]:
+    """Reach's default z edges with the goal box's top edge (0.01) moved to ``top`` (m above the
+    grasp point; the edges in (0, top] dropped): the goal cell becomes dz in [-0.01, top)."""
+    if not 0.0 < top < 0.05:
+        raise ConfigurationError(f"the reached box's z top must lie in (0, 0.05) m, got {top!r}")
+    return tuple(sorted({e for e in _Z if not 0.0 < e <= top} | {top}))
 
 
 @dataclass(frozen=True)

@@ -134,6 +134,8 @@ def on_off(text: str) -> bool:
 
 PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
+    ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
+     "(default 0.01; fix 39: 0.02, the can's stall height inside the goal)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "
@@ -438,6 +440,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
+        ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
          if spec.lift_close != d.lift_close else []) + \

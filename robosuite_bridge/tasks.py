@@ -34,7 +34,17 @@ import numpy as np
 
 from catmdp.errors import ConfigurationError
 
-from .discretize import CMD, HAND, TABLE, Grid, LiftDiscretizer, ReachDiscretizer, W, hand_speed
+from .discretize import (
+    CMD,
+    HAND,
+    TABLE,
+    Grid,
+    LiftDiscretizer,
+    ReachDiscretizer,
+    W,
+    hand_speed,
+    reach_edges_z,
+)
 from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
@@ -82,6 +92,11 @@ class TaskSpec:
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
+    reach_top: float = 0.01
+    """The top of the reached box's z window (m above the grasp point; ``discretize.reach_edges_z``):
+    reached is dz in [-0.01, reach_top).  Can, 0.02 (fix 39, an option): a hand descending centred
+    over the can stops with its palm on the can's top 1.0-1.4 cm above the can's centre, and
+    reaches dz < 1 cm only by pressing or tipping the can (scripted, docs round 28)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
@@ -156,6 +171,8 @@ class TaskSpec:
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
             raise ConfigurationError(f"task {self.name!r}: reach_speed must be increasing positive edges (m/s), "
                                      f"got {self.reach_speed!r}")
+        if self.reach_top != 0.01:
+            reach_edges_z(self.reach_top)  # validates it
         if self.transport_y and "transport" not in self.phases:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
         if not 0.0 <= self.lift_brake < 1.0:
@@ -662,8 +679,10 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
         if p in over:
             out.append(over[p])
         elif p == "reach":
-            out.append(ReachPhase(ReachDiscretizer(speed_edges=spec.reach_speed, include_stay=True))
-                       if spec.reach_speed else ReachPhase())
+            kw = dict(speed_edges=spec.reach_speed, include_stay=True) if spec.reach_speed else {}
+            if spec.reach_top != 0.01:
+                kw["edges_z"] = reach_edges_z(spec.reach_top)
+            out.append(ReachPhase(ReachDiscretizer(**kw)))
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
