@@ -171,8 +171,7 @@ class TaskSpec:
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
             raise ConfigurationError(f"task {self.name!r}: reach_speed must be increasing positive edges (m/s), "
                                      f"got {self.reach_speed!r}")
-        if self.reach_top != 0.01:
-            reach_edges_z(self.reach_top)  # validates it
+        reach_edges_z(self.reach_top)  # validates it
         if self.transport_y and "transport" not in self.phases:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
         if not 0.0 <= self.lift_brake < 1.0:
@@ -679,10 +678,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
         if p in over:
             out.append(over[p])
         elif p == "reach":
-            kw = dict(speed_edges=spec.reach_speed, include_stay=True) if spec.reach_speed else {}
-            if spec.reach_top != 0.01:
-                kw["edges_z"] = reach_edges_z(spec.reach_top)
-            out.append(ReachPhase(ReachDiscretizer(**kw)))
+            out.append(ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(spec.reach_top), speed_edges=spec.reach_speed,
+                                                   include_stay=bool(spec.reach_speed))))
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else

@@ -23,6 +23,7 @@ from robosuite_bridge.tasks import (
     PhaseExplorer,
     PlaceDiscretizer,
     RaiseDiscretizer,
+    ReachPhase,
     TaskSamples,
     TransportDiscretizer,
     build_task_models,
@@ -1639,3 +1640,4 @@ def test_reach_top_moves_the_reached_box_top_and_nothing_else():
     for bad in (0.0, -0.01, 0.05):
         with pytest.raises(ConfigurationError, match="z top must lie in"):
             replace(can, reach_top=bad)
+    assert all(phases_for(t)[0] == ReachPhase() for t in ("lift", "stack", "nut", "can"))  # the defaults unchanged
