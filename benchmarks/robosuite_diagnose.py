@@ -20,6 +20,10 @@
     # ... the lift phase's own actions from there instead (the last repeats; phase options apply)
     /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py grasp --task can \
         --dx=-0.01,0,0.01 --dz 0,0.01 --episodes 8 --actions hold0/close*3,up1/close [--lift-close=-0.25]
+    # no run: the hand from 6 cm over the grasp point + (dx, 0) down by --steps of reach's -z*--move,
+    # the gripper open: where it comes to rest against reached's z box, what the palm touches
+    /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py descend --task can \
+        --dx 0,0.004,0.008 --episodes 20 [--move 0.3] [--steps 14] [--placements 7,2000000]
 
     # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
     # last checkpoint unless --no-report), for runs made with --no-report
@@ -33,8 +37,8 @@
     python benchmarks/robosuite_diagnose.py pairs --out DIR --task can --method recycle --seed 1 \
         --phase 0 --pairs 603:-z*1,604:-z*1 [--xy 0,0.004,0.007,0.01,0.02] [--source lift]
 
-``release``, ``theorem3``, ``lift`` and ``pairs`` read samples only (no simulator); ``trace``, ``drop`` and
-``grasp`` run robosuite.
+``release``, ``theorem3``, ``lift`` and ``pairs`` read samples only (no simulator); ``trace``, ``drop``,
+``grasp`` and ``descend`` run robosuite.
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     release_ends,
     release_offsets,
     release_table,
+    scripted_descent,
     scripted_grasp,
     scripted_lift,
     scripted_release,
@@ -79,7 +84,7 @@ from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "theorem3", "lift", "pairs"))
+    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs"))
     ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -102,7 +107,9 @@ def main(argv=None) -> int:
                          "drop: the release's distances from the goal axis (default 0)")
     ap.add_argument("--dz", default="0", metavar="Z1,Z2,...", help="drop: the release heights above the goal; grasp: the "
                     "hand's height over the grasp point (m; negative first: --dz=-0.01,0)")
-    ap.add_argument("--dx", default="0", metavar="X1,X2,...", help="grasp: the hand's x offset from the grasp point (m)")
+    ap.add_argument("--dx", default="0", metavar="X1,X2,...", help="grasp, descend: the hand's x offset from the grasp point (m)")
+    ap.add_argument("--move", type=float, default=0.3, help="descend: the magnitude of reach's -z move sent")
+    ap.add_argument("--steps", type=int, default=14, help="descend: how many -z moves, from 6 cm over the grasp point")
     ap.add_argument("--rest", type=int, default=0, help="grasp: OSC zero-command steps between arriving and closing")
     ap.add_argument("--actions", default=None, metavar="A*K,B",
                     help="grasp: instead of the scripted close and rise, the lift phase's actions (the last repeats), "
@@ -126,8 +133,8 @@ def main(argv=None) -> int:
     ap.add_argument("--source", choices=("own", "lift"), default="own",
                     help="pairs: the run's own samples, or the Lift samples it recycles (binned by its cells)")
     a = ap.parse_args(argv)
-    if a.what in ("drop", "grasp"):
-        return (drop if a.what == "drop" else grasp)(a)
+    if a.what in ("drop", "grasp", "descend"):
+        return {"drop": drop, "grasp": grasp, "descend": descend}[a.what](a)
     if a.out is None:
         ap.error(f"{a.what} needs --out (a study directory)")
     if a.lift_samples is not None and a.method == "compositional":
@@ -282,6 +289,32 @@ def grasp(a) -> int:
                 ok = [held(j, (dx, 0.0, dz)) for j in range(a.episodes)]
                 print(f"dx {1000 * dx:+.0f} mm, dz {1000 * dz:+.0f} mm: {sum(ok)}/{len(ok)} raised and held"
                       + (f" ({a.actions})" if a.actions else ""), flush=True)
+    finally:
+        env.close()
+    return 0
+
+
+def descend(a) -> int:
+    """The ``descend`` command: for each --dx, ``scripted_descent`` on --episodes placements;
+    where the hand rests (its dz to the grasp point after the last move) against reached's z
+    box, and what the palm touches there."""
+    from robosuite_bridge.tasks import TaskEnv
+
+    at = placements(a, (7, 2_000_000))
+    env = TaskEnv(a.task, 0)
+    try:
+        for dx in (float(x) for x in a.dx.split(",")):
+            runs = [scripted_descent(env, [at[0], at[1] + j], (dx, 0.0), a.steps, a.move) for j in range(a.episodes)]
+            dz = np.array([r["dz"][-1] for r in runs])
+            last = {k: np.array([r[k][-1] for r in runs]) for k in ("palm", "other", "xy_in")}
+            tilted = sum(r["tilt"][-1] > 10.0 for r in runs)
+            print(f"dx {1000 * dx:+.0f} mm, -z*{a.move:g} x {a.steps}: {len(runs)} descents, the hand at rest at dz "
+                  f"{1000 * dz.min():+.1f} .. {1000 * dz.max():+.1f} mm (median {1000 * np.median(dz):+.1f}); the palm on "
+                  f"the {a.task} in {int(last['palm'].sum())}, on something else in {int(last['other'].sum())}; at "
+                  f"dz >= 10 mm in {int((dz >= 0.01).sum())}, >= 20 mm in {int((dz >= 0.02).sum())}; out of the 1 cm xy "
+                  f"box in {int((~last['xy_in']).sum())}; tilted over 10 deg in {tilted}", flush=True)
+            print("  dz (mm): " + " ".join(f"{1000 * z:+.1f}" + ("*" if o else "") for z, o in zip(dz, last["other"]))
+                  + "  (*: the palm on something else too)", flush=True)
     finally:
         env.close()
     return 0

@@ -25,8 +25,8 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["lift_starts", "lift_table", "pair_outcomes", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_grasp",
-           "scripted_lift", "scripted_release", "trace_failures"]
+__all__ = ["lift_starts", "lift_table", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
+           "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures"]
 
 
 def pair_outcomes(data: TaskSamples, i: int, P, pairs, xy_edges=()) -> list[dict]:
@@ -205,6 +205,39 @@ def _arrive(env, placement, offset, rest: int) -> np.ndarray:
         env.step(np.array([0.0, 0.0, 0.0, -1.0]))
         F = env.feature_vector()
     return F
+
+
+def palm_contacts(env) -> tuple[bool, bool]:
+    """(the object, anything else): what the gripper's hand geom (``*hand_collision``, the palm)
+    touches in the current contacts (``env``: a ``TaskEnv``; the object is its body tree)."""
+    m, d = env.env.sim.model, env.env.sim.data
+    root = m.body_rootid[env._obj_body()]
+    obj = other = False
+    for k in range(d.ncon):
+        g = (d.contact[k].geom1, d.contact[k].geom2)
+        for a, b in (g, g[::-1]):
+            if (m.geom_id2name(a) or "").endswith("hand_collision"):
+                hit = m.body_rootid[m.geom_bodyid[b]] == root
+                obj, other = obj or hit, other or not hit
+    return obj, other
+
+
+def scripted_descent(env, placement, offset=(0.0, 0.0), steps: int = 14, move: float = 0.3) -> dict:
+    """No model: the hand 6 cm over the grasp point + (dx, dy), the gripper open, then ``steps``
+    of reach's ``-z*move``; per step after it, the hand's offset dz to the grasp point, what the
+    palm touches (``palm_contacts``: the object, anything else), the object's tilt (degrees) and
+    whether the hand is in reach's 1 cm xy box."""
+    off = np.r_[np.asarray(offset, dtype=np.float64), 0.0]
+    env.reset(placement)
+    _servo(env, lambda F: F[OBJ] + off + (0.0, 0.0, 0.06), -1.0, 25)
+    rows = []
+    for _ in range(steps):
+        env.step(np.array([0.0, 0.0, -move, -1.0]))
+        F = env.feature_vector()
+        d = F[HAND] - F[OBJ]
+        rows.append((d[2], *palm_contacts(env), env.tilt(), bool(np.abs(d[:2]).max() < 0.01)))
+    dz, palm, other, tilt, inside = (np.array(c) for c in zip(*rows))
+    return {"dz": dz, "palm": palm, "other": other, "tilt": tilt, "xy_in": inside}
 
 
 def scripted_grasp(env, placement, carry: float = 0.15, offset=(0.0, 0.0, 0.0), rest: int = 0) -> np.ndarray:

@@ -214,3 +214,22 @@ def test_can_lift_closing_in_place_raises_the_can_that_rising_while_closing_lose
             scripted_lift(env, [7, 2_000_000], lift, ["up2/close"])
     finally:
         env.close()
+
+
+def test_can_descent_rests_on_the_can_top_or_above_the_reached_box_on_the_bin_wall():
+    """Round 28 (fix 39, ``TaskSpec.reach_top``): an open hand lowered by reach's ``-z*0.3`` over
+    the can's centre comes to rest with its palm on the can's top, inside reached's 1 cm box, on
+    placement [7, 3000000]; on [7, 3000001] (the can near bin 1's wall) the palm rests on the wall
+    instead, 1.0-2.0 cm above the grasp point: outside the 1 cm box, inside the 2 cm one."""
+    from robosuite_bridge.diagnose import scripted_descent
+    from robosuite_bridge.tasks import TaskEnv
+
+    env = TaskEnv("can", 0)
+    try:
+        free, walled = (scripted_descent(env, [7, 3_000_000 + j]) for j in (0, 1))
+    finally:
+        env.close()
+    for r in (free, walled):
+        assert r["xy_in"][-1] and abs(r["dz"][-1] - r["dz"][-2]) < 0.002  # at rest over the can
+    assert free["palm"][-1] and not free["other"][-1] and -0.01 <= free["dz"][-1] < 0.01
+    assert walled["other"][-1] and not walled["palm"][-1] and 0.01 <= walled["dz"][-1] < 0.02
