@@ -94,9 +94,10 @@ class TaskSpec:
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
     reach_top: float = 0.01
     """The top of the reached box's z window (m above the grasp point; ``discretize.reach_edges_z``):
-    reached is dz in [-0.01, reach_top).  Can, 0.02 (fix 39, an option): a hand descending centred
-    over the can stops with its palm on the can's top 1.0-1.4 cm above the can's centre, and
-    reaches dz < 1 cm only by pressing or tipping the can (scripted, docs round 28)."""
+    reached is dz in [-0.01, reach_top).  Can, 0.02 (fix 39, an option): an open hand lowered over
+    the can's centre rests with its palm on the can's top at dz -2 .. +10 mm, the 1 cm box's top at
+    the top of that range, and where the palm meets bin 1's wall at 1.0-1.2 cm, above it
+    (``robosuite_diagnose.py descend``; docs, round 28)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
