@@ -137,8 +137,9 @@ def main(argv=None) -> int:
         return {"drop": drop, "grasp": grasp, "descend": descend}[a.what](a)
     if a.out is None:
         ap.error(f"{a.what} needs --out (a study directory)")
-    if a.lift_samples is not None and a.method == "compositional":
-        ap.error("--lift-samples builds reuse's and recycle's models; with --method compositional it would be ignored")
+    if a.lift_samples is not None and a.method == "compositional" and not (a.what == "pairs" and a.source == "lift"):
+        ap.error("--lift-samples builds reuse's and recycle's models (and is read by pairs --source lift); "
+                 "with --method compositional it would be ignored")
     spec = replace(TASKS[a.task], **phase_overrides(a))
     phases = phases_for(spec)
     runs = Path(a.out) / a.task / a.method

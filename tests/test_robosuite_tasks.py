@@ -1084,6 +1084,13 @@ def test_pair_outcomes_count_where_each_pairs_samples_went(tmp_path, capsys, sta
     with pytest.raises(SystemExit):
         main(["pairs", "--out", str(tmp_path), "--task", "stack", "--phase", "0", "--pairs", f"{cell}:up"])
     assert "reach's actions" in capsys.readouterr().err
+    stack_data.save(tmp_path / "lift.npz")  # the same samples as Lift samples: a compositional run's pairs --source lift
+    args = ["pairs", "--out", str(tmp_path), "--task", "stack", "--phase", "0", "--pairs", f"{cell}:{name}"]
+    assert main(args + ["--source", "lift", "--lift-samples", str(tmp_path / "lift.npz")]) == 0
+    assert f"({cell}, {name}): n={whole['n']:4d} stay {whole['stay']:.2f}" in capsys.readouterr().out
+    with pytest.raises(SystemExit):  # read by --source lift only
+        main(args + ["--lift-samples", str(tmp_path / "lift.npz")])
+    assert "would be ignored" in capsys.readouterr().err
 
 
 def test_diagnose_theorem3_and_trace_build_a_reuse_run_with_its_lift_samples(tmp_path, capsys, stack_data):
