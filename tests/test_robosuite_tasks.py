@@ -1621,8 +1621,8 @@ def test_transport_y_edges_are_an_option_of_can_that_keeps_crossed_a_union_of_ce
 
 
 def test_reach_top_moves_the_reached_box_top_and_nothing_else():
-    """Fix 39 (``TaskSpec.reach_top``): reached is dz in [-0.01, top) above the grasp point (the
-    can's stall height, 1.0-1.4 cm, inside it at 0.02) with |dx|, |dy| < 1 cm as before; the
+    """Fix 39 (``TaskSpec.reach_top``): reached is dz in [-0.01, top) above the grasp point (a
+    palm resting on bin 1's wall over the can, 1.0-1.2 cm, inside it at 0.02) with |dx|, |dy| < 1 cm as before; the
     default stays the 1 cm box; the option parses, names its held-out file and refuses a top
     outside (0, 0.05)."""
     import argparse
