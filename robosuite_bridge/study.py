@@ -135,7 +135,7 @@ def on_off(text: str) -> bool:
 PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
-     "(default 0.01; fix 39: 0.02, where a hand resting on bin 1's wall stops over the can)"),
+     "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "

@@ -94,9 +94,9 @@ class TaskSpec:
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
     reach_top: float = 0.01
     """The top of the reached box's z window (m above the grasp point; ``discretize.reach_edges_z``):
-    reached is dz in [-0.01, reach_top).  Can, 0.02 (fix 39, an option): an open hand lowered over
-    the can's centre rests with its palm on the can's top at dz -2 .. +10 mm, the 1 cm box's top at
-    the top of that range, and where the palm meets bin 1's wall at 1.0-1.2 cm, above it
+    reached is dz in [-0.01, reach_top).  Can's is 0.02 (fix 39, round 28): an open hand lowered
+    over the can's centre rests with its palm on the can's top at dz -2 .. +10 mm, the 1 cm box's
+    top at the top of that range, and where the palm meets bin 1's wall at 1.0-1.2 cm, above it
     (``robosuite_diagnose.py descend``; docs, round 28)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
@@ -196,7 +196,7 @@ TASKS = {
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True,
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
-                    eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0),
+                    eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02),
 }
 
 

@@ -1621,17 +1621,18 @@ def test_transport_y_edges_are_an_option_of_can_that_keeps_crossed_a_union_of_ce
 
 
 def test_reach_top_moves_the_reached_box_top_and_nothing_else():
-    """Fix 39 (``TaskSpec.reach_top``): reached is dz in [-0.01, top) above the grasp point (a
-    palm resting on bin 1's wall over the can, 1.0-1.2 cm, inside it at 0.02) with |dx|, |dy| < 1 cm as before; the
-    default stays the 1 cm box; the option parses, names its held-out file and refuses a top
-    outside (0, 0.05)."""
+    """Fix 39 (``TaskSpec.reach_top``, Can's default since round 28): reached is dz in [-0.01, top)
+    above the grasp point (a palm resting on bin 1's wall over the can, 1.0-1.2 cm, is inside it at
+    0.02) with |dx|, |dy| < 1 cm as before; the other tasks keep the 1 cm box; the option parses,
+    names its held-out file and refuses a top outside (0, 0.05)."""
     import argparse
 
     from robosuite_bridge import study
+    from robosuite_bridge.discretize import ReachDiscretizer, reach_edges_z
 
     can = TASKS["can"]
-    assert can.reach_top == 0.01
-    tall, box = phases_for(replace(can, reach_top=0.02))[0], phases_for(can)[0]
+    assert can.reach_top == 0.02 and all(TASKS[t].reach_top == 0.01 for t in ("lift", "stack", "nut"))
+    tall, box = phases_for(can)[0], phases_for(replace(can, reach_top=0.01))[0]
     assert tall.d.edges_z == (-0.02, -0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.17) and tall.d.edges_xy == box.d.edges_xy
     assert tall.n_actions == box.n_actions and tall.n_cells == box.n_cells - 11 * 11
     obj = np.array([0.05, -0.05, 0.86])
@@ -1640,11 +1641,13 @@ def test_reach_top_moves_the_reached_box_top_and_nothing_else():
             F = fv(obj + [dx, 0.0, dz], obj)
             assert bool(tall.goal(F)[0]) == (-0.01 <= dz < 0.02 and dx < 0.01) == (int(tall.cells(F)[0]) in set(tall.terminal_cells()))
             assert bool(box.goal(F)[0]) == (-0.01 <= dz < 0.01 and dx < 0.01)
-    assert study.heldout_name("can", replace(can, reach_top=0.02)) == "heldout_reachtop0.02.csv"
+    assert study.heldout_name("can", can) == "heldout.csv"
+    assert study.heldout_name("can", replace(can, reach_top=0.01)) == "heldout_reachtop0.01.csv"
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
-    assert study.phase_overrides(ap.parse_args(["--reach-top", "0.02"])) == {"reach_top": 0.02}
+    assert study.phase_overrides(ap.parse_args(["--reach-top", "0.01"])) == {"reach_top": 0.01}
     for bad in (0.0, -0.01, 0.05):
         with pytest.raises(ConfigurationError, match="z top must lie in"):
             replace(can, reach_top=bad)
-    assert all(phases_for(t)[0] == ReachPhase() for t in ("lift", "stack", "nut", "can"))  # the defaults unchanged
+    assert all(phases_for(t)[0] == ReachPhase() for t in ("lift", "stack", "nut"))  # their defaults unchanged
+    assert box == ReachPhase() and tall == ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(0.02)))
