@@ -180,10 +180,10 @@ def main(argv=None) -> int:
         parts = [lift_starts(samples(s), phases, a.early) for s in range(a.seed0, a.seed0 + a.seeds)]
         starts = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         print(f"{a.task}: {len(starts['lost'])} lift phases, {int(starts['lost'].sum())} lost the object "
-              f"within {a.early} steps")
+              f"within {a.early} steps, {int(starts['horizon'].sum())} ran out the lift's horizon")
         bins = [(q, tuple(float(x) for x in e.split(",") if x)) for q, _, e in (b.partition("=") for b in (a.rows, a.cols))]
         for r in lift_table(starts, *bins):
-            print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} lost {r['lost']:.3f}")
+            print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} lost {r['lost']:.3f} horizon {r['horizon']:.3f}")
         return 0
     if a.what == "pairs":
         i = a.phase % len(phases)

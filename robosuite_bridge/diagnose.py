@@ -82,14 +82,14 @@ def release_ends(data: TaskSamples, phases) -> np.ndarray:
     return P.offset(data.F2[idx[last][np.searchsorted(eps, data.episode[first])]])
 
 
-def _binned(x, x_edges, y, y_edges, hits) -> list[tuple[int, int, int, float]]:
+def _binned(x, x_edges, y, y_edges, *hits) -> list[tuple]:
     """The non-empty 2-D bins [x_edges[i], x_edges[i + 1]) x [y_edges[j], y_edges[j + 1]) (full
-    edges, outermost included): (i, j, count, fraction of ``hits``), in C order."""
+    edges, outermost included): (i, j, count, fraction of each of ``hits``...), in C order."""
     ny = len(y_edges) - 1
     key = (np.digitize(x, x_edges) - 1) * ny + np.digitize(y, y_edges) - 1
     n = np.bincount(key, minlength=(len(x_edges) - 1) * ny)
-    h = np.bincount(key, weights=np.asarray(hits, float), minlength=len(n))
-    return [(int(b // ny), int(b % ny), int(n[b]), float(h[b] / n[b])) for b in np.flatnonzero(n)]
+    h = [np.bincount(key, weights=np.asarray(f, float), minlength=len(n)) for f in hits]
+    return [(int(b // ny), int(b % ny), int(n[b]), *(float(f[b] / n[b]) for f in h)) for b in np.flatnonzero(n)]
 
 
 def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.05, np.inf),
@@ -105,7 +105,8 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     """Per episode that entered the lift phase, at the phase's first step: the hand's xy
     ``speed`` and its offset to the grasp point (``dx``, ``dy``, ``dz``); and whether the
     phase ended by losing the object (``LiftPhase.lost`` after its last step) within its
-    first ``early`` steps (``lost``)."""
+    first ``early`` steps (``lost``); whether it ran its whole ``LiftPhase.horizon`` without
+    raising the object (``horizon``: ``run_task_episode``'s ``lift_horizon``)."""
     k = next((i for i, p in enumerate(phases) if isinstance(p, LiftPhase)), None)
     if k is None:
         raise ConfigurationError(f"lift starts need a lift phase, not {[p.name for p in phases]}")
@@ -113,22 +114,26 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     _, first, n = np.unique(data.episode[idx], return_index=True, return_counts=True)
     start, end = idx[first], idx[first + n - 1]
     off = data.F[start][:, HAND] - data.F[start][:, OBJ]
+    P = phases[k]
     return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dx": off[:, 0], "dy": off[:, 1], "dz": off[:, 2],
-            "lost": phases[k].lost(data.F2[end]) & (n <= early)}
+            "lost": P.lost(data.F2[end]) & (n <= early), "horizon": (n >= P.horizon) & ~P.goal(data.F2[end])}
+
+
+LIFT_OUTCOMES = ("lost", "horizon")
 
 
 def lift_table(starts: dict, rows=("speed", (0.03, 0.06)), cols=("dz", (0.0, 0.005))) -> list[dict]:
     """``lift_starts`` binned by two of its quantities, ``(name, interior edges)`` each (bins
-    [lo, hi)): the count and the fraction lost early, non-empty bins only."""
+    [lo, hi)): the count and the fraction of each of ``LIFT_OUTCOMES``, non-empty bins only."""
     (rn, r_edges), (cn, c_edges) = rows, cols
     for name in (rn, cn):
-        if name not in starts or name == "lost":
-            raise ConfigurationError(f"lift starts are binned by {sorted(set(starts) - {'lost'})}, not {name!r}")
+        if name not in starts or name in LIFT_OUTCOMES:
+            raise ConfigurationError(f"lift starts are binned by {sorted(set(starts) - set(LIFT_OUTCOMES))}, not {name!r}")
     if rn == cn:
         raise ConfigurationError(f"lift table: rows and columns are both {rn!r}; bin two quantities")
     rb, cb = (-np.inf, *r_edges, np.inf), (-np.inf, *c_edges, np.inf)
-    return [{rn: (rb[i], rb[i + 1]), cn: (cb[j], cb[j + 1]), "n": n, "lost": f}
-            for i, j, n, f in _binned(starts[rn], rb, starts[cn], cb, starts["lost"])]
+    return [{rn: (rb[i], rb[i + 1]), cn: (cb[j], cb[j + 1]), "n": n, **dict(zip(LIFT_OUTCOMES, f))}
+            for i, j, n, *f in _binned(starts[rn], rb, starts[cn], cb, *(starts[o] for o in LIFT_OUTCOMES))]
 
 
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,

@@ -985,38 +985,49 @@ def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
     assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
 
 
-def test_lift_starts_count_the_lifts_that_lose_the_object_early():
+def test_lift_starts_count_the_lifts_that_lose_the_object_early_or_run_out_their_horizon():
     from robosuite_bridge.diagnose import lift_starts, lift_table
 
     phases = phases_for("can")
     o = np.array([0.0, 0.0, TABLE + 0.06])
+    H, up = phases[1].horizon, np.array([0.0, 0.0, 0.3])  # 0.3 m up: raised (the can's 0.2)
 
-    def row(ep, ph, hand_off, vxy=(0.0, 0.0), lost=False):
+    def row(ep, ph, hand_off, vxy=(0.0, 0.0), lost=False, raised=False):
         F = fv(o + hand_off, o)
         F[9:11] = vxy
-        F2 = fv(o + (0.04, 0, 0) if lost else o, o)  # after the step: 4 cm off in x (the abort) or on the object
+        # after the step: 4 cm off in x (the abort), raised, or on the object
+        F2 = fv(o + (0.04, 0, 0), o) if lost else fv(o + up, o + up) if raised else fv(o, o)
         return ep, ph, F, F2
 
     rows = [row(0, 0, (0.05, 0, 0.03)), row(0, 1, (0, 0, 0.008), (0.08, 0.0)), row(0, 1, (0, 0, 0.008), lost=True),
             row(1, 1, (0, 0, 0.002), (0.01, 0.0)), row(1, 1, (0, 0, 0.0)), row(1, 2, (0, 0, 0.1)),
             *[row(2, 1, (0, 0, -0.002), (0.0, 0.05), lost=k == 6) for k in range(7)],  # lost at its 7th step: late
-            row(3, 0, (0.05, 0, 0.03))]  # never lifts
+            row(3, 0, (0.05, 0, 0.03)),  # never lifts
+            *[row(4, 1, (0, 0, 0.015)) for _ in range(H)],  # the whole horizon on the can: a lift horizon
+            *[row(5, 1, (0, 0, 0.015), raised=k == H - 1) for k in range(H)],  # raised at its last step
+            *[row(6, 1, (0, 0, 0.015), lost=k == H - 1) for k in range(H)],  # lost at its last step: the horizon first
+            *[row(7, 1, (0, 0, 0.015)) for _ in range(H - 1)]]  # cut short (the budget): neither
     d = TaskSamples(np.array([r[2] for r in rows]), np.array([r[3] for r in rows]), np.array([r[1] for r in rows], np.int8),
                     np.zeros(len(rows), np.int16), np.zeros(len(rows), bool), np.array([r[0] for r in rows], np.int64))
     st = lift_starts(d, phases, early=6)
-    assert np.allclose(st["speed"], [0.08, 0.01, 0.05]) and np.allclose(st["dz"], [0.008, 0.002, -0.002])
-    assert st["lost"].tolist() == [True, False, False]
-    assert lift_starts(d, phases, early=7)["lost"].tolist() == [True, False, True]
+    assert np.allclose(st["speed"], [0.08, 0.01, 0.05, 0, 0, 0, 0])
+    assert np.allclose(st["dz"], [0.008, 0.002, -0.002, 0.015, 0.015, 0.015, 0.015])
+    assert st["lost"].tolist() == [True, False, False, False, False, False, False]
+    assert st["horizon"].tolist() == [False, False, False, True, False, True, False]
+    assert lift_starts(d, phases, early=7)["lost"].tolist() == [True, False, True, False, False, False, False]
     assert np.allclose(st["dx"], 0.0) and np.allclose(st["dy"], 0.0)
     table = lift_table(st, ("speed", (0.03, 0.06)), ("dz", (0.0, 0.005)))
-    assert [(t["speed"][0], t["dz"][0], t["n"], t["lost"]) for t in table] == [
-        (-np.inf, 0.0, 1, 0.0), (0.03, -np.inf, 1, 0.0), (0.06, 0.005, 1, 1.0)]
+    assert [(t["speed"][0], t["dz"][0], t["n"], t["lost"], t["horizon"]) for t in table] == [
+        (-np.inf, 0.0, 1, 0.0, 0.0), (-np.inf, 0.005, 4, 0.0, 0.5), (0.03, -np.inf, 1, 0.0, 0.0),
+        (0.06, 0.005, 1, 1.0, 0.0)]
     assert [(t["dz"], t["n"]) for t in lift_table(st, ("dx", ()), ("dz", (0.0,)))] == [
-        ((-np.inf, 0.0), 1), ((0.0, np.inf), 2)]
+        ((-np.inf, 0.0), 1), ((0.0, np.inf), 6)]
     with pytest.raises(ValueError, match="lift phase"):
         lift_starts(d, phases[:1])
     with pytest.raises(ValueError, match="not 'lost'"):
         lift_table(st, ("lost", ()), ("dz", ()))
+    with pytest.raises(ValueError, match="not 'horizon'"):
+        lift_table(st, ("speed", ()), ("horizon", ()))
     with pytest.raises(ValueError, match="both 'speed'"):
         lift_table(st, ("speed", (0.06,)), ("speed", ()))
 
@@ -1209,7 +1220,8 @@ def test_diagnose_cli_release_prints_the_table_of_the_runs_samples(tmp_path, cap
     assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--rows", "dx=-0.003,0"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == (f"stack: {sum(len(x['lost']) for x in lifts)} lift phases, "
-                      f"{sum(int(x['lost'].sum()) for x in lifts)} lost the object within 6 steps")
+                      f"{sum(int(x['lost'].sum()) for x in lifts)} lost the object within 6 steps, "
+                      f"{sum(int(x['horizon'].sum()) for x in lifts)} ran out the lift's horizon")
     assert sum(int(line.split("n=")[1].split()[0]) for line in out[1:]) == sum(len(x["lost"]) for x in lifts) > 0
     assert main(["lift", "--out", str(tmp_path), "--task", "stack", "--seeds", "2", "--rows", "dz=", "--cols", "speed=0.06"]) == 0
     lines = capsys.readouterr().out.splitlines()[1:]  # one dz bin: the speed's two at most
