@@ -29,7 +29,7 @@
     # last checkpoint unless --no-report), for runs made with --no-report
     python benchmarks/robosuite_diagnose.py theorem3 --out DIR --task nut --seeds 5
     # the lift phases' starts (hand xy speed, height over the grasp point) against losing the
-    # object early (the lift's abort within --early steps)
+    # object early (the lift's abort within --early steps) and running out the lift's horizon
     python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 [--rows speed=0.03,0.06] [--cols dz=0,0.005]
 
     # where a phase's (cell, action) pairs went in a run's samples (or in the Lift samples it
