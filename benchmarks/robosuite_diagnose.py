@@ -57,6 +57,7 @@ import numpy as np  # noqa: E402
 
 from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
+    LIFT_OUTCOMES,
     lift_starts,
     lift_table,
     pair_outcomes,
@@ -183,7 +184,8 @@ def main(argv=None) -> int:
               f"within {a.early} steps, {int(starts['horizon'].sum())} ran out the lift's horizon")
         bins = [(q, tuple(float(x) for x in e.split(",") if x)) for q, _, e in (b.partition("=") for b in (a.rows, a.cols))]
         for r in lift_table(starts, *bins):
-            print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} lost {r['lost']:.3f} horizon {r['horizon']:.3f}")
+            print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} "
+                  + " ".join(f"{o} {r[o]:.3f}" for o in LIFT_OUTCOMES))
         return 0
     if a.what == "pairs":
         i = a.phase % len(phases)
