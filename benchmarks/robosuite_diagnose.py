@@ -37,7 +37,11 @@
     python benchmarks/robosuite_diagnose.py pairs --out DIR --task can --method recycle --seed 1 \
         --phase 0 --pairs 603:-z*1,604:-z*1 [--xy 0,0.004,0.007,0.01,0.02] [--source lift]
 
-``release``, ``theorem3``, ``lift`` and ``pairs`` read samples only (no simulator); ``trace``, ``drop``,
+    # how the training episodes begun after --after steps ended, explore and exploit apart
+    # (success, or the phase they failed in), per seed and pooled
+    python benchmarks/robosuite_diagnose.py outcomes --out DIR --task can --method recycle --seeds 15 --after 30000
+
+``release``, ``theorem3``, ``lift``, ``pairs`` and ``outcomes`` read samples only (no simulator); ``trace``, ``drop``,
 ``grasp`` and ``descend`` run robosuite.
 """
 
@@ -70,6 +74,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     scripted_lift,
     scripted_release,
     trace_failures,
+    training_outcomes,
 )
 from robosuite_bridge.study import (  # noqa: E402
     add_phase_options,
@@ -83,17 +88,24 @@ from robosuite_bridge.study import (  # noqa: E402
 from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
 
 
+def _outcome_text(kind: str, c: dict) -> str:
+    n = c["episodes"]
+    fails = ", ".join(f"{k} {v}" for k, v in c.items() if k not in ("episodes", "success"))
+    return f"{kind} {c['success']} / {n} succeeded ({c['success'] / max(n, 1):.3f}), failed in {fails}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs"))
-    ap.add_argument("--out", help="release, trace, theorem3, lift: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
+    ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
+                                           "outcomes"))
+    ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
     ap.add_argument("--lift-samples", default=None, metavar="PATH",
                     help="reuse, recycle: the Lift samples (default OUT/lift/compositional/seed_K/samples.npz, as the study)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     add_phase_options(ap)  # the runs' settings, as robosuite_study.py's
-    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift: seeds seed0 .. seed0 + seeds - 1")
+    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift, outcomes: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
     ap.add_argument("--phase", type=int, default=-1, help="trace: the phase index to print (-1: the last)")
@@ -127,6 +139,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ends", type=float, default=None, metavar="R",
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
                          "object's dz to the goal after their last place step")
+    ap.add_argument("--after", type=int, default=0, metavar="STEPS",
+                    help="outcomes: the training episodes begun at or after STEPS training steps")
+    ap.add_argument("--exploit-every", type=int, default=2, help="outcomes: the runs' --exploit-every")
     ap.add_argument("--pairs", default=None, metavar="CELL:ACTION,...",
                     help="pairs: the (cell, action) pairs of --phase, actions by name (603:-z*1,604:-z*1)")
     ap.add_argument("--xy", default=None, metavar="E1,E2,...",
@@ -204,6 +219,18 @@ def main(argv=None) -> int:
             band = "" if r["lo"] == -np.inf else f"  xy [{1000 * r['lo']:g}, {1000 * r['hi']:g}) mm"
             print(f"  ({r['cell']}, {P.action_name(r['action'])}){band}: n={r['n']:4d} stay {r['stay']:.2f} "
                   f"goal {r['goal']:.2f}")
+        return 0
+    if a.what == "outcomes":
+        pooled: dict = {}
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            res = training_outcomes(samples(seed), phases, a.after, a.exploit_every)
+            print(f"{a.task}/{a.method} seed {seed}: " + "; ".join(_outcome_text(k, c) for k, c in res.items()))
+            for kind, c in res.items():
+                pooled.setdefault(kind, dict.fromkeys(c, 0))
+                for key, v in c.items():
+                    pooled[kind][key] += v
+        print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, episodes begun at or after {a.after} "
+              f"steps: " + "; ".join(_outcome_text(k, c) for k, c in pooled.items()))
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):

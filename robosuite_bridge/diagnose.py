@@ -12,7 +12,7 @@ from catmdp.errors import ConfigurationError
 
 from .discretize import CMD, HAND, W, hand_speed
 from .samples import NO_PESSIMISM, Pessimism
-from .study import greedy_chooser
+from .study import greedy_chooser, is_exploit
 from .tasks import (
     GOAL,
     OBJ,
@@ -26,7 +26,7 @@ from .tasks import (
 )
 
 __all__ = ["lift_starts", "lift_table", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
-           "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures"]
+           "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures", "training_outcomes"]
 
 
 def pair_outcomes(data: TaskSamples, i: int, P, pairs, xy_edges=()) -> list[dict]:
@@ -50,6 +50,30 @@ def pair_outcomes(data: TaskSamples, i: int, P, pairs, xy_edges=()) -> list[dict
                          "stay": float(np.mean(c2[b] == cell)) if n else float("nan"),
                          "goal": float(np.mean(goal[b])) if n else float("nan")})
     return rows
+
+
+def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2) -> dict:
+    """How a run's training episodes begun at or after ``after`` training steps ended, for its
+    explore and its exploit episodes (``study.is_exploit``; the exploit ones run the policy the
+    checkpoints evaluate, on the training placements): ``{"explore": counts, "exploit": counts}``,
+    counts ``{"episodes", "success", <phase name>: the failures that ended in that phase}``.
+    Hundreds of episodes per run where a checkpoint has 10: a finer yardstick of a change to one
+    phase, though not the issue's (their models change along the way)."""
+    ep = data.episode
+    if len(ep) and np.any(np.diff(ep) < 0):
+        raise ConfigurationError("training outcomes need the samples in episode order (a run's samples.npz)")
+    first = np.r_[0, np.flatnonzero(np.diff(ep)) + 1] if len(ep) else np.zeros(0, np.int64)
+    last = np.r_[first[1:], len(ep)] - 1
+    begun = np.cumsum(np.r_[0, (last - first + 1)[:-1]])  # training steps before each episode
+    keep = begun >= after
+    k, end_phase, won = ep[first][keep], data.phase[last][keep], data.success[last][keep]
+    exploit = is_exploit(k, exploit_every)
+    out = {}
+    for kind, m in (("explore", ~exploit), ("exploit", exploit)):
+        failed = np.bincount(end_phase[m & ~won], minlength=len(phases))
+        out[kind] = {"episodes": int(m.sum()), "success": int((m & won).sum()),
+                     **{ph.name: int(n) for ph, n in zip(phases, failed)}}
+    return out
 
 
 def _released(data: TaskSamples, phases):

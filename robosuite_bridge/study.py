@@ -251,7 +251,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 continue
             k = len(eps)
             rng = np.random.default_rng([seed, k])
-            exploit = exploit_every > 0 and k % exploit_every == exploit_every - 1
+            exploit = is_exploit(k, exploit_every)
             if mono is not None:
                 est = mono.estimate(data)
                 Q = mono.q_explore(est, gamma)
@@ -284,6 +284,12 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
         if own_env:
             env.close()
     return rows
+
+
+def is_exploit(k, exploit_every: int = 2):
+    """Whether training episode ``k`` (an int or an array of them) is an exploit episode of
+    ``run``: every ``exploit_every``-th (0: none)."""
+    return (exploit_every > 0) & (np.asarray(k) % max(exploit_every, 1) == exploit_every - 1)
 
 
 def frontier(greedy, value, explore):

@@ -1663,3 +1663,44 @@ def test_reach_top_moves_the_reached_box_top_and_nothing_else():
             replace(can, reach_top=bad)
     assert all(phases_for(t)[0] == ReachPhase() for t in ("lift", "stack", "nut"))  # their defaults unchanged
     assert box == ReachPhase() and tall == ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(0.02)))
+
+
+def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phase_each_failed_in(tmp_path, capsys):
+    """``diagnose.training_outcomes`` (``robosuite_diagnose.py outcomes``): each training episode
+    begun at or after ``after`` steps counted once, as explore or exploit by ``study.is_exploit``
+    (the rule ``run`` trains by), as a success or a failure of the phase it ended in."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import training_outcomes
+    from robosuite_bridge.study import is_exploit
+
+    phases = phases_for("stack")  # reach, lift, place
+    # episode k: its phases, its last step's success (k odd: exploit with exploit_every 2)
+    eps = [([0, 0, 0], False), ([0, 0, 1, 2], True), ([0, 1, 1], False), ([0, 1, 2, 2], False)]
+    ph = np.concatenate([p for p, _ in eps])
+    ep = np.concatenate([np.full(len(p), k) for k, (p, _) in enumerate(eps)])
+    won = np.concatenate([np.r_[np.zeros(len(p) - 1, bool), ok] for p, ok in eps])
+    F = np.zeros((len(ph), N_TASK_FEAT))
+    d = TaskSamples(F, F.copy(), ph.astype(np.int8), np.zeros(len(ph), np.int16), won, ep.astype(np.int64))
+    z = {"reach": 0, "lift": 0, "place": 0}
+    assert training_outcomes(d, phases) == {"explore": {"episodes": 2, "success": 0, **z, "reach": 1, "lift": 1},
+                                            "exploit": {"episodes": 2, "success": 1, **z, "place": 1}}
+    # episodes begin after 0, 3, 7 and 10 steps
+    assert training_outcomes(d, phases, after=3)["explore"] == {"episodes": 1, "success": 0, **z, "lift": 1}
+    assert training_outcomes(d, phases, after=8) == {"explore": {"episodes": 0, "success": 0, **z},
+                                                     "exploit": {"episodes": 1, "success": 0, **z, "place": 1}}
+    assert training_outcomes(d, phases, exploit_every=3)["exploit"] == {"episodes": 1, "success": 0, **z, "lift": 1}
+    assert training_outcomes(d, phases, exploit_every=0)["exploit"]["episodes"] == 0
+    assert is_exploit(np.arange(4)).tolist() == [False, True, False, True] and not is_exploit(5, 0)
+    with pytest.raises(ConfigurationError, match="episode order"):
+        training_outcomes(TaskSamples(F, F, d.phase, d.action, d.success, d.episode[::-1].copy()), phases)
+    run = tmp_path / "stack" / "compositional" / "seed_0"
+    run.mkdir(parents=True)
+    d.save(run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["outcomes", "--out", str(tmp_path), "--task", "stack", "--seeds", "1", "--after", "3"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[-1] == ("stack/compositional seeds 0-0, episodes begun at or after 3 steps: explore 0 / 1 succeeded "
+                       "(0.000), failed in reach 0, lift 1, place 0; exploit 1 / 2 succeeded (0.500), failed in "
+                       "reach 0, lift 0, place 1")
