@@ -137,6 +137,7 @@ PHASE_OPTIONS = (
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
+    ("--transport-horizon", "transport_horizon", int, "STEPS", "Can: transport's horizon (default 30)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "
      "accumulated command is below CMD (a lift command edge, --lift-close=-0.25: Can's default; off: never)"),
@@ -455,6 +456,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
         (["recyclereach" + ("on" if spec.recycle_reach else "off")] if spec.recycle_reach != d.recycle_reach else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
+        ([f"th{spec.transport_horizon}"] if spec.transport_horizon != d.transport_horizon else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"

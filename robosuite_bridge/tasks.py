@@ -28,7 +28,7 @@ No simulator is needed here; ``TaskEnv`` (robosuite, lazily) lives in this modul
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -102,6 +102,9 @@ class TaskSpec:
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
     round 21)."""
+    transport_horizon: int = 30
+    """Can: transport's horizon (``TransportDiscretizer.horizon``, steps).  30: at ``+y*1``'s ~2.2 cm
+    a step a hand at y -0.43 crosses 0.03 in ~21, at ``+y*0.5``'s ~1.1 cm it cannot (docs, round 32)."""
     lift_brake: float = 0.0
     """> 0: the zig-zag's lift brakes a hand that arrives at or above this xy speed (m/s;
     ``LiftPhase.brake_speed``) with robosuite OSC's zero command before its policy acts (the
@@ -175,6 +178,10 @@ class TaskSpec:
         reach_edges_z(self.reach_top)  # validates it
         if self.transport_y and "transport" not in self.phases:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
+        if self.transport_horizon != 30 and ("transport" not in self.phases or isinstance(self.transport_horizon, bool)
+                                             or not isinstance(self.transport_horizon, int) or self.transport_horizon < 1):
+            raise ConfigurationError(f"task {self.name!r}: transport_horizon is a step count >= 1 of its transport "
+                                     f"phase, got {self.transport_horizon!r} (phases {list(self.phases)})")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
         if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap:  # validated where they live
@@ -696,7 +703,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                  # 106 of 114 lift failures at the horizon; measured, see docs)
                                  horizon=40 if spec.name == "can" else 25))
         elif p == "transport":
-            out.append(TransportDiscretizer(edges_y=spec.transport_y) if spec.transport_y else TransportDiscretizer())
+            T = TransportDiscretizer(horizon=spec.transport_horizon)
+            out.append(replace(T, edges_y=spec.transport_y) if spec.transport_y else T)
         elif p == "place":
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
             # ~0.37 m short of it: release prior box 6 cm.  Can and Nut carry ~0.35 m: with

@@ -1704,3 +1704,20 @@ def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phas
     assert out[-1] == ("stack/compositional seeds 0-0, episodes begun at or after 3 steps: explore 0 / 1 succeeded "
                        "(0.000), failed in reach 0, lift 1, place 0; exploit 1 / 2 succeeded (0.500), failed in "
                        "reach 0, lift 0, place 1")
+
+
+def test_transport_horizon_is_an_option_of_can_that_sets_its_transport_phase_only():
+    """``TaskSpec.transport_horizon``: Can's transport phase gets that horizon, every other phase and
+    field stays; the held-out file names it; a task without transport, or no step count, is refused."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    long, default = phases_for(replace(can, transport_horizon=45)), phases_for(can)
+    assert long[2].horizon == 45 and default[2].horizon == 30 and default[2] == TransportDiscretizer()
+    assert replace(long[2], horizon=30) == default[2] and long[:2] + long[3:] == default[:2] + default[3:]
+    assert heldout_name("can", replace(can, transport_horizon=45)) == "heldout_th45.csv"
+    for bad in (0, 2.5, True):
+        with pytest.raises(ConfigurationError, match="transport_horizon"):
+            replace(can, transport_horizon=bad)
+    with pytest.raises(ConfigurationError, match="transport_horizon"):
+        replace(TASKS["stack"], transport_horizon=45)
