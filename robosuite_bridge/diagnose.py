@@ -62,9 +62,9 @@ def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: 
     ep = data.episode
     if len(ep) and np.any(np.diff(ep) < 0):
         raise ConfigurationError("training outcomes need the samples in episode order (a run's samples.npz)")
-    first = np.r_[0, np.flatnonzero(np.diff(ep)) + 1] if len(ep) else np.zeros(0, np.int64)
-    last = np.r_[first[1:], len(ep)] - 1
-    begun = np.cumsum(np.r_[0, (last - first + 1)[:-1]])  # training steps before each episode
+    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+    length = np.diff(np.append(first, len(ep)))
+    last, begun = first + length - 1, np.cumsum(length) - length  # begun: training steps before each episode
     keep = begun >= after
     k, end_phase, won = ep[first][keep], data.phase[last][keep], data.success[last][keep]
     exploit = is_exploit(k, exploit_every)

@@ -1693,6 +1693,8 @@ def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phas
     assert training_outcomes(d, phases, exploit_every=3)["exploit"] == {"episodes": 1, "success": 0, **z, "lift": 1}
     assert training_outcomes(d, phases, exploit_every=0)["exploit"]["episodes"] == 0
     assert is_exploit(np.arange(4)).tolist() == [False, True, False, True] and not is_exploit(5, 0)
+    empty = TaskSamples.empty()
+    assert training_outcomes(empty, phases) == {k: {"episodes": 0, "success": 0, **z} for k in ("explore", "exploit")}
     with pytest.raises(ConfigurationError, match="episode order"):
         training_outcomes(TaskSamples(F, F, d.phase, d.action, d.success, d.episode[::-1].copy()), phases)
     run = tmp_path / "stack" / "compositional" / "seed_0"
