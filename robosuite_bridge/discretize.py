@@ -44,6 +44,8 @@ HAND = slice(0, 3)
 CUBE = slice(3, 6)
 W, CMD, TABLE = 6, 7, 8
 VEL = slice(9, 12)
+W_RATE = 15
+"""The task feature vector's last column (``tasks.N_TASK_FEAT``): the fingers' width rate, m/s."""
 
 
 def hand_speed(F, dims: int, option: str) -> np.ndarray:
@@ -53,6 +55,19 @@ def hand_speed(F, dims: int, option: str) -> np.ndarray:
     if F.shape[1] < VEL.stop:
         raise ConfigurationError(f"{option} needs feature vectors with hand velocity ({VEL.stop} columns)")
     return np.linalg.norm(F[:, VEL][:, :dims], axis=1)
+
+
+def finger_rate(F) -> np.ndarray:
+    """Column ``W_RATE`` of each feature row; rows without it (samples saved before the column
+    existed: NaN) are a clear error naming the first such row."""
+    F = np.atleast_2d(F)
+    bad = np.nonzero(~np.isfinite(F[:, W_RATE]))[0] if F.shape[1] > W_RATE else np.arange(len(F))
+    if len(bad):
+        raise ConfigurationError(f"finger_rate_edges (--lift-fingers) needs the fingers' width rate (feature column "
+                                 f"{W_RATE}); row {int(bad[0])} of {len(F)} has {F.shape[1]} columns"
+                                 + (f", that one {F[bad[0], W_RATE]!r}" if F.shape[1] > W_RATE else "")
+                                 + " (samples saved before the column existed cannot be read with it)")
+    return F[:, W_RATE]
 
 
 @dataclass(frozen=True)
@@ -259,6 +274,12 @@ class LiftDiscretizer:
     reach still moving closes its fingers off the can (lift phases of round 6's 5 runs
     starting below 0.06 m/s aborted 5-6% of the time, above it 10-22%); with the axis the
     model values the two starts apart (docs/robosuite_study.md, fix 17)."""
+    finger_rate_edges: tuple[float, ...] = ()
+    """Optional last axis: the fingers' width rate (m/s, < 0 closing; column ``W_RATE`` of the
+    task features).  () : none.  On round 33's Can samples the next cell given (cell, action)
+    depends on the fingers' motion over the last step, with the exact command too, and from the
+    can at rest with the command closed ``up1/close`` raised it 0.83 of the time with the fingers
+    still and 0.50 while they closed (docs/robosuite_study.md, round 34)."""
     close_in_place: float | None = None
     """A close action's z move is sent as 0 while the gripper's accumulated command is below
     this (an edge of ``edges_cmd``, so the rule is a function of the cell and the action): the
@@ -275,6 +296,8 @@ class LiftDiscretizer:
         if self.close_in_place is not None and not (self.use_grip_cmd and self.close_in_place in self.edges_cmd):
             raise ConfigurationError(f"close_in_place {self.close_in_place!r} must be one of the command edges "
                                      f"{self.edges_cmd} (with use_grip_cmd), so that the rule is a function of the cell")
+        if list(self.finger_rate_edges) != sorted(set(self.finger_rate_edges)):
+            raise ConfigurationError(f"finger_rate_edges must be increasing edges (m/s), got {self.finger_rate_edges!r}")
         if not 0.0 <= self.close_hold_gain <= 10.0 or (self.close_hold_gain > 0 and self.close_in_place is None):
             raise ConfigurationError(f"close_hold_gain {self.close_hold_gain!r} must lie in [0, 10] and, above 0, "
                                      "needs close_in_place (it servoes the in-place close's height)")
@@ -289,6 +312,9 @@ class LiftDiscretizer:
         if self.xy_speed_edges:
             e.append(self.xy_speed_edges)
             names.append("xy speed")
+        if self.finger_rate_edges:
+            e.append(self.finger_rate_edges)
+            names.append("finger rate")
         return Grid(tuple(e), tuple(names))
 
     @property
@@ -337,6 +363,8 @@ class LiftDiscretizer:
             cols.append(F[:, CMD])
         if self.xy_speed_edges:
             cols.append(hand_speed(F, 2, "xy_speed_edges"))
+        if self.finger_rate_edges:
+            cols.append(finger_rate(F))
         return np.stack(cols, axis=1)
 
     def cells(self, F) -> np.ndarray:

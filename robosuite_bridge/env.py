@@ -162,7 +162,10 @@ class LiftEnv:
             site = r.eef_site_id["right"] if isinstance(r.eef_site_id, dict) else r.eef_site_id
             q = r._ref_gripper_joint_pos_indexes
             q = q["right"] if isinstance(q, dict) else q
-            self._cached_ids = (g, int(site), np.asarray(q, dtype=np.int64), int(self.env.cube_body_id))
+            qv = r._ref_gripper_joint_vel_indexes
+            qv = qv["right"] if isinstance(qv, dict) else qv
+            self._cached_ids = (g, int(site), np.asarray(q, dtype=np.int64), int(self.env.cube_body_id),
+                                np.asarray(qv, dtype=np.int64))
             del sim
         return self._cached_ids
 
@@ -172,7 +175,7 @@ class LiftEnv:
         restorable state): grip-site xyz, cube centre xyz, finger separation (m), gripper
         accumulated command in [-1, 1] (+1 closed), table height, grip-site linear
         velocity (world frame, m/s)."""
-        g, site, q, cube = self._ids()
+        g, site, q, cube, _ = self._ids()
         d = self.env.sim.data
         qp = d.qpos[q]
         ca = np.asarray(getattr(g, "current_action", np.zeros(2)), dtype=np.float64)
@@ -183,6 +186,13 @@ class LiftEnv:
         mujoco.mj_objectVelocity(self.env.sim.model._model, d._data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
         return np.concatenate([d.site_xpos[site], d.body_xpos[cube],
                                [qp[0] - qp[1], cmd, self.table_z], vel[3:]]).astype(np.float64)
+
+    def finger_rate(self) -> float:
+        """d(finger separation)/dt (m/s; < 0 closing) from the finger joints' velocities, which
+        are part of the simulator's restorable state."""
+        qv = self._ids()[4]
+        v = self.env.sim.data.qvel[qv]
+        return float(v[0] - v[1])
 
     # --------------------------------------------------------- save / restore
     def _parts(self):

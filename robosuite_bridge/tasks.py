@@ -18,10 +18,11 @@ legs are genuine morphisms (``Morphism.check()`` passes); the composite is
 ``catmdp.ZigZag(...)``, solved by ``catmdp.value_iteration``; the apex policy is pulled
 back to one action per cell and phase.
 
-Feature vector (``N_TASK_FEAT`` = 15 columns): ``discretize.FEATURES`` (hand xyz, object
-grasp point xyz, finger width, gripper command, table height, hand velocity) plus the
+Feature vector (``N_TASK_FEAT`` = 16 columns): ``discretize.FEATURES`` (hand xyz, object
+grasp point xyz, finger width, gripper command, table height, hand velocity), the
 *goal of the grasp point* xyz (Stack: on top of cube B; Nut: above the round peg,
-shifted by the handle-centre offset; Can: above the centre of the can's bin quadrant).
+shifted by the handle-centre offset; Can: above the centre of the can's bin quadrant) and
+the fingers' width rate (``discretize.W_RATE``; NaN in samples saved before it existed).
 No simulator is needed here; ``TaskEnv`` (robosuite, lazily) lives in this module too.
 """
 
@@ -38,6 +39,7 @@ from .discretize import (
     CMD,
     HAND,
     TABLE,
+    W_RATE,
     Grid,
     LiftDiscretizer,
     ReachDiscretizer,
@@ -51,7 +53,7 @@ __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "Pla
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
            "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo", "handle_turn"]
 
-N_TASK_FEAT = 15
+N_TASK_FEAT = 16
 OBJ = slice(3, 6)
 GOAL = slice(12, 15)
 
@@ -122,6 +124,9 @@ class TaskSpec:
     33, trained, seeds 0-4 x 40k): own + held-out 140 of 150 against fix 32's 132 and fix 27
     re-run's 127 on OpenBLAS's Cooperlake kernels, 145 against fix 27's 142 on Haswell (docs,
     round 23)."""
+    lift_fingers: tuple[float, ...] = ()
+    """The lift's width-rate edges (m/s; ``LiftDiscretizer.finger_rate_edges``): the fingers'
+    motion as the lift's last axis.  () : none (docs, round 34)."""
     lift_close_cap: bool = False
     """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
     at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
@@ -184,8 +189,9 @@ class TaskSpec:
                                      f"phase, got {self.transport_horizon!r} (phases {list(self.phases)})")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
-        if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap:  # validated where they live
-            d = LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold)
+        if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap or self.lift_fingers:
+            d = LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold,  # validates them
+                                finger_rate_edges=self.lift_fingers)
             if self.lift_close_cap:  # no spec of TASKS sets it: LiftPhase, defined below, exists by then
                 LiftPhase(d=d, close_cap=True)
         if self.turn_handle > 0 and not self.servo_yaw:
@@ -695,7 +701,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   # Can: a hand still moving pushes the can (fix 17)
                                                   xy_speed_edges=(0.06,) if spec.name == "can" else (),
                                                   close_in_place=spec.lift_close,
-                                                  close_hold_gain=spec.lift_close_hold),
+                                                  close_hold_gain=spec.lift_close_hold,
+                                                  finger_rate_edges=spec.lift_fingers),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
                                  close_cap=spec.lift_close_cap,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
@@ -723,7 +730,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
 # ------------------------------------------------------------- samples
 @dataclass
 class TaskSamples:
-    """Samples (one per simulator step) of one task: features before/after (15 columns),
+    """Samples (one per simulator step) of one task: features before/after (16 columns),
     the phase index, the action within the phase, robosuite's success after the step,
     and the episode index (to find phase switches)."""
 
@@ -766,8 +773,13 @@ class TaskSamples:
 
     @classmethod
     def load(cls, path):
+        """A saved ``samples.npz`` (or episode); files saved before the width-rate column
+        existed (15 feature columns) get it as NaN."""
         with np.load(path, allow_pickle=False) as z:
-            return cls(*(z[k] for k in cls.KEYS))
+            out = cls(*(z[k] for k in cls.KEYS))
+        if out.F.shape[1] == W_RATE:
+            out = replace(out, F=_pad(out.F), F2=_pad(out.F2))
+        return out
 
     @classmethod
     def from_lift_store(cls, root, limit_steps: int | None = None):
@@ -781,11 +793,15 @@ class TaskSamples:
             if ep != k or (limit_steps is not None and n >= limit_steps):
                 break
             s, _ = store.read(ep)
-            pad = lambda X: np.hstack([X, np.full((len(X), N_TASK_FEAT - X.shape[1]), np.nan)])  # noqa: E731
-            parts.append(cls(pad(s.F), pad(s.F2), s.phase.astype(np.int8), s.action.astype(np.int16),
+            parts.append(cls(_pad(s.F), _pad(s.F2), s.phase.astype(np.int8), s.action.astype(np.int16),
                              s.success.astype(bool), np.full(len(s), k, np.int64)))
             n += len(s)
         return cls.concat(parts)
+
+
+def _pad(X):
+    """Feature rows padded with NaN to ``N_TASK_FEAT`` columns (the columns they were saved without)."""
+    return np.hstack([X, np.full((len(X), N_TASK_FEAT - X.shape[1]), np.nan)])
 
 
 def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
@@ -1176,8 +1192,9 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
 
 # -------------------------------------------------------------- simulator
 class TaskEnv:
-    """robosuite Stack / NutAssemblyRound / PickPlaceCan / Lift with the 15-column feature
-    vector (``LiftEnv``'s 12 with the task's grasp point as the object, plus its goal).
+    """robosuite Stack / NutAssemblyRound / PickPlaceCan / Lift with the 16-column feature
+    vector (``LiftEnv``'s 12 with the task's grasp point as the object, its goal, the
+    fingers' width rate).
     Grasp point: Lift cube / Stack cube A / the round nut's handle site / the can body.
     Goal: Stack cube B + (0, 0, 0.045) (cube A's centre when stacked); Nut: the round peg
     (peg2) xy and z = table + 0.17 (4 cm above the peg top, 0.95 m), shifted by handle - nut
@@ -1287,7 +1304,7 @@ class TaskEnv:
         else:
             tgt = e.target_bin_placements[e.object_to_id["can"]]
             goal = np.array([tgt[0], tgt[1], self.table_z + self.spec.goal_dz])
-        return np.concatenate([F, goal])
+        return np.concatenate([F, goal, [self.inner.finger_rate()]])
 
     def close(self):
         self.inner.close()

@@ -233,3 +233,26 @@ def test_can_descent_rests_on_the_can_top_or_above_the_reached_box_on_the_bin_wa
         assert r["xy_in"][-1] and abs(r["dz"][-1] - r["dz"][-2]) < 0.002  # at rest over the can
     assert free["palm"][-1] and not free["other"][-1] and -0.01 <= free["dz"][-1] < 0.01
     assert walled["other"][-1] and not walled["palm"][-1] and 0.01 <= walled["dz"][-1] < 0.02
+
+
+def test_task_features_end_with_the_fingers_width_rate():
+    """Column ``W_RATE``: the fingers' separation rate from the simulator (m/s): at rest after a
+    reset, negative while a close command moves them, positive while an open one does, with the
+    sign of the width's change over the step (but on the step that reverses them: the rate is
+    instantaneous, the change the step's whole)."""
+    from robosuite_bridge.discretize import W_RATE, W
+    from robosuite_bridge.tasks import TaskEnv
+
+    env = TaskEnv("can", 0)
+    try:
+        env.reset([0, 0])
+        F = env.feature_vector()
+        assert abs(F[W_RATE]) < 1e-3
+        for k, g in enumerate((1.0, 1.0, 1.0, -1.0, -1.0, -1.0)):
+            env.step(np.array([0.0, 0.0, 0.0, g]))
+            F2 = env.feature_vector()
+            if k != 3:
+                assert np.sign(F2[W_RATE]) == np.sign(F2[W] - F[W]) == -g and abs(F2[W_RATE]) > 0.01, k
+            F = F2
+    finally:
+        env.close()

@@ -37,8 +37,8 @@ catmdp = pytest.importorskip("catmdp")
 TABLE = 0.8
 
 
-def fv(hand, obj, w=0.08, cmd=-1.0, goal=(0.05, -0.05, TABLE + 0.065)):
-    return np.r_[np.asarray(hand, float), np.asarray(obj, float), w, cmd, TABLE, 0.0, 0.0, 0.0, np.asarray(goal, float)]
+def fv(hand, obj, w=0.08, cmd=-1.0, goal=(0.05, -0.05, TABLE + 0.065), rate=0.0):
+    return np.r_[np.asarray(hand, float), np.asarray(obj, float), w, cmd, TABLE, 0.0, 0.0, 0.0, np.asarray(goal, float), rate]
 
 
 # ----------------------------------------------------------- discretizers
@@ -137,7 +137,7 @@ class FakeStack:
 
     def feature_vector(self):
         w = 0.08 if self.cmd <= -1 else 0.047 if self.grasp else 0.08 - 0.04 * (self.cmd + 1) / 2
-        return np.r_[self.hand, self.obj, w, self.cmd, TABLE, 0, 0, 0, self.goal0]
+        return np.r_[self.hand, self.obj, w, self.cmd, TABLE, 0, 0, 0, self.goal0, 0.0]
 
     def success(self):
         return bool(self.done)
@@ -1723,3 +1723,59 @@ def test_transport_horizon_is_an_option_of_can_that_sets_its_transport_phase_onl
             replace(can, transport_horizon=bad)
     with pytest.raises(ConfigurationError, match="transport_horizon"):
         replace(TASKS["stack"], transport_horizon=45)
+
+
+def test_lift_fingers_add_the_width_rate_as_the_lifts_last_axis_and_old_samples_are_refused():
+    """``TaskSpec.lift_fingers``: the lift's cells get a last axis, the fingers' width rate
+    (feature column ``W_RATE``), refining the default cells; every other phase stays; the
+    held-out file names it; bad edges, and rows without the column (NaN), are clear errors."""
+    from robosuite_bridge.discretize import W_RATE, LiftDiscretizer
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    spec = replace(can, lift_fingers=(-0.01, 0.01))
+    fing, default = phases_for(spec), phases_for(can)
+    L, L0 = fing[1], default[1]
+    assert L.d.grid.names[-1] == "finger rate" and L.n_cells == 3 * L0.n_cells
+    assert fing[:1] + fing[2:] == default[:1] + default[2:] and replace(L.d, finger_rate_edges=()) == L0.d
+    rng = np.random.default_rng(0)
+    F = np.array([fv([0, 0, TABLE + z], [0, 0, TABLE + 0.06], w, c, rate=r)
+                  for z, w, c, r in zip(rng.uniform(0.05, 0.2, 300), rng.uniform(0, 0.08, 300),
+                                        rng.choice(np.linspace(-1, 1, 11), 300), rng.uniform(-0.06, 0.06, 300))])
+    c, c0 = L.cells(F), L0.cells(F)
+    np.testing.assert_array_equal(c // 3, c0)  # the last axis refines the default cells
+    np.testing.assert_array_equal(c % 3, np.searchsorted([-0.01, 0.01], F[:, W_RATE], "right"))
+    assert heldout_name("can", spec) == "heldout_fingers-0.01-0.01.csv"
+    with pytest.raises(ConfigurationError, match="finger_rate_edges"):
+        LiftDiscretizer(finger_rate_edges=(0.01, -0.01))
+    with pytest.raises(ConfigurationError, match="finger_rate_edges"):
+        replace(can, lift_fingers=(0.01, 0.01))
+    old = F.copy()
+    old[7, W_RATE] = np.nan
+    with pytest.raises(ConfigurationError, match="row 7 of 300"):
+        L.cells(old)
+    with pytest.raises(ConfigurationError, match="has 15 columns"):
+        L.cells(F[:, :W_RATE])
+    L0.cells(old)  # without the axis the column is never read
+
+
+def test_samples_saved_before_the_width_rate_column_load_with_it_nan(tmp_path):
+    """``TaskSamples.load``: a file of 15 feature columns (every run before round 34) loads with
+    column ``W_RATE`` NaN and every other array unchanged; a 16-column file is read as saved."""
+    from robosuite_bridge.discretize import W_RATE
+
+    rng = np.random.default_rng(1)
+    new = TaskSamples(rng.normal(size=(5, N_TASK_FEAT)), rng.normal(size=(5, N_TASK_FEAT)), np.arange(5, dtype=np.int8),
+                      np.arange(5, dtype=np.int16), np.array([0, 1, 0, 0, 1], bool), np.zeros(5, np.int64))
+    np.savez(tmp_path / "old.npz", **{k: getattr(new, k)[:, :W_RATE] if k in ("F", "F2") else getattr(new, k)
+                                      for k in TaskSamples.KEYS})
+    new.save(tmp_path / "new.npz")
+    old, back = TaskSamples.load(tmp_path / "old.npz"), TaskSamples.load(tmp_path / "new.npz")
+    for k in TaskSamples.KEYS:
+        np.testing.assert_array_equal(getattr(back, k), getattr(new, k))
+    assert old.F.shape == old.F2.shape == (5, N_TASK_FEAT) == (5, W_RATE + 1)
+    assert np.isnan(old.F[:, W_RATE]).all() and np.isnan(old.F2[:, W_RATE]).all()
+    np.testing.assert_array_equal(old.F[:, :W_RATE], new.F[:, :W_RATE])
+    for k in ("phase", "action", "success", "episode"):
+        np.testing.assert_array_equal(getattr(old, k), getattr(new, k))
+    assert len(TaskSamples.concat([old, back])) == 10
