@@ -41,7 +41,12 @@
     # (success, or the phase they failed in), per seed and pooled
     python benchmarks/robosuite_diagnose.py outcomes --out DIR --task can --method recycle --seeds 15 --after 30000
 
-``release``, ``theorem3``, ``lift``, ``pairs`` and ``outcomes`` read samples only (no simulator); ``trace``, ``drop``,
+    # is the lift's cell Markov in the fingers' motion over the last step?  G tests within
+    # (cell, action) strata against permutations (--exact-cmd on: the exact command too), and
+    # how often the object rose a height bin with the gripper closed, by that motion
+    python benchmarks/robosuite_diagnose.py motion --out DIR --task can --seeds 15 [--perms 20] [--exact-cmd on]
+
+``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes`` and ``motion`` read samples only (no simulator); ``trace``, ``drop``,
 ``grasp`` and ``descend`` run robosuite.
 """
 
@@ -62,8 +67,11 @@ import numpy as np  # noqa: E402
 from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
     LIFT_OUTCOMES,
+    MOTIONS,
     lift_starts,
     lift_table,
+    motion_dependence,
+    motion_rises,
     pair_outcomes,
     raised_and_held,
     release_ends,
@@ -85,7 +93,7 @@ from robosuite_bridge.study import (  # noqa: E402
     sources_for,
     theorem3_text,
 )
-from robosuite_bridge.tasks import TASKS, TaskSamples, phases_for  # noqa: E402
+from robosuite_bridge.tasks import TASKS, LiftPhase, TaskSamples, phases_for  # noqa: E402
 
 
 def _outcome_text(kind: str, c: dict) -> str:
@@ -97,15 +105,15 @@ def _outcome_text(kind: str, c: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
-                                     "outcomes"))
-    ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
+                                     "outcomes", "motion"))
+    ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
     ap.add_argument("--lift-samples", default=None, metavar="PATH",
                     help="reuse, recycle: the Lift samples (default OUT/lift/compositional/seed_K/samples.npz, as the study)")
     ap.add_argument("--task", default="nut", choices=sorted(TASKS))
     add_phase_options(ap)  # the runs' settings, as robosuite_study.py's
-    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift, outcomes: seeds seed0 .. seed0 + seeds - 1")
+    ap.add_argument("--seeds", type=int, default=5, help="release, theorem3, lift, outcomes, motion: seeds seed0 .. seed0 + seeds - 1")
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="trace: the run whose final model is traced")
     ap.add_argument("--phase", type=int, default=-1, help="trace: the phase index to print (-1: the last)")
@@ -142,6 +150,9 @@ def main(argv=None) -> int:
     ap.add_argument("--after", type=int, default=0, metavar="STEPS",
                     help="outcomes: the training episodes begun at or after STEPS training steps")
     ap.add_argument("--exploit-every", type=int, default=2, help="outcomes: the runs' --exploit-every")
+    ap.add_argument("--perms", type=int, default=20, help="motion: permutations of the null")
+    ap.add_argument("--exact-cmd", choices=("on", "off"), default="off",
+                    help="motion: strata by the gripper's exact accumulated command too")
     ap.add_argument("--pairs", default=None, metavar="CELL:ACTION,...",
                     help="pairs: the (cell, action) pairs of --phase, actions by name (603:-z*1,604:-z*1)")
     ap.add_argument("--xy", default=None, metavar="E1,E2,...",
@@ -231,6 +242,17 @@ def main(argv=None) -> int:
                     pooled[kind][key] += v
         print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, episodes begun at or after {a.after} "
               f"steps: " + "; ".join(_outcome_text(k, c) for k, c in pooled.items()))
+        return 0
+    if a.what == "motion":
+        i = next(k for k, ph in enumerate(phases) if isinstance(ph, LiftPhase))
+        runs_data = [samples(s) for s in range(a.seed0, a.seed0 + a.seeds)]
+        for r in motion_dependence(runs_data, i, phases[i], a.perms, a.exact_cmd == "on"):
+            print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, {r['n']} lift samples, next "
+                  f"{r['target']}: G {r['G']:.0f}, permuted {r['null_mean']:.0f} +- {r['null_sd']:.0f} (max "
+                  f"{r['null_max']:.0f}), excess {r['excess']:.4f} nats")
+        for r in motion_rises(runs_data, i, phases[i]):
+            print(f"  {r['action']} from object-height bin {r['zo_bin']}, closed: " + ", ".join(
+                f"{name} n {n} rose {u:.2f}" for name, n, u in zip(MOTIONS, r["n"], r["rise"])))
         return 0
     if a.what == "theorem3":
         for seed in range(a.seed0, a.seed0 + a.seeds):

@@ -25,7 +25,7 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["lift_starts", "lift_table", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
+__all__ = ["finger_motion", "lift_starts", "motion_dependence", "motion_rises", "lift_table", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
            "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures", "training_outcomes"]
 
 
@@ -74,6 +74,83 @@ def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: 
         out[kind] = {"episodes": int(m.sum()), "success": int((m & won).sum()),
                      **{ph.name: int(n) for ph, n in zip(phases, failed)}}
     return out
+
+
+MOTIONS = ("closing", "still", "opening")
+
+
+def finger_motion(data: TaskSamples, i: int, dead: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+    """Phase ``i``'s samples that follow one of the same phase and episode (their features
+    continuing its next features): their indices and the fingers' motion over that previous
+    step, 0 closing / 1 still / 2 opening (the width changed by more than ``dead`` m).  Reads
+    only the width, so runs saved before the width-rate column have it too."""
+    t = np.flatnonzero((data.phase[1:] == i) & (data.phase[:-1] == i) & (data.episode[1:] == data.episode[:-1])) + 1
+    t = t[np.all(np.isclose(data.F[t, :GOAL.stop], data.F2[t - 1, :GOAL.stop]), axis=1)]
+    dw = data.F[t, W] - data.F[t - 1, W]
+    return t, 1 + (dw > dead).astype(np.int64) - (dw < -dead)
+
+
+def _g_statistic(stratum: np.ndarray, m: np.ndarray, y: np.ndarray) -> float:
+    """The G statistic of m x y summed over strata (2 sum n log(n N / (n_m n_y)) per stratum)."""
+    _, k = np.unique(stratum, return_inverse=True)
+    _, y = np.unique(y, return_inverse=True)
+    k, y, nm, ny = k.ravel(), y.ravel(), int(m.max()) + 1, int(y.max()) + 1
+    idx, n = np.unique((k * nm + m) * ny + y, return_counts=True)
+    km, yy = np.divmod(idx, ny)
+    kk = km // nm
+    return float(2 * np.sum(n * np.log(n * np.bincount(k)[kk] / (np.bincount(k * nm + m)[km]
+                                                                  * np.bincount(k * ny + y)[kk * ny + yy]))))
+
+
+def motion_dependence(runs, i: int, P, perms: int = 20, exact_cmd: bool = False, seed: int = 0) -> list[dict]:
+    """Is phase ``i``'s cell (``P``, a lift) Markov in the fingers' motion (``finger_motion``)?
+    Within each (cell, action) stratum (with ``exact_cmd``, also the gripper's exact accumulated
+    command, a multiple of 0.2), the G statistic of motion x next cell, and of motion x each
+    axis of the next cell, summed over strata, against its mean, sd and max under ``perms``
+    permutations of the motion within strata (a conditional-independence test whose null
+    carries the small-count bias).  One row per target: ``excess`` = (G - null mean) / 2n, a
+    conditional mutual information in nats."""
+    rng = np.random.default_rng(seed)
+    parts = [(d, *finger_motion(d, i)) for d in runs]
+    t_data = [(d.F[t], d.F2[t], d.action[t], m) for d, t, m in parts]
+    F, F2, act, m = (np.concatenate(x) for x in zip(*t_data))
+    key = P.cells(F).astype(np.int64) * P.n_actions + act
+    if exact_cmd:
+        key = key * 11 + np.rint(5 * (F[:, CMD] + 1)).astype(np.int64)
+    c2 = P.cells(F2)
+    targets = [("cell", c2)] + list(zip(P.grid.names, np.unravel_index(c2, P.grid.shape)))
+    order = np.argsort(key, kind="stable")
+    rows = []
+    for name, y in targets:
+        null = np.empty(perms)
+        for j in range(perms):  # m permuted within strata: sorted by (stratum, a random key)
+            mp = np.empty_like(m)
+            mp[order] = m[np.lexsort((rng.random(len(m)), key))]
+            null[j] = _g_statistic(key, mp, y)
+        g = _g_statistic(key, m, y)
+        rows.append({"target": name, "n": len(m), "G": g, "null_mean": float(null.mean()), "null_sd": float(null.std()),
+                     "null_max": float(null.max()), "excess": (g - float(null.mean())) / 2 / len(m)})
+    return rows
+
+
+def motion_rises(runs, i: int, P, min_n: int = 30) -> list[dict]:
+    """Phase ``i``'s (a lift's) samples with the gripper commanded closed (command >= 0.25): per
+    action and object-height bin, the fraction whose object rose a height bin, by the fingers'
+    motion over the previous step (rows where at least two motions have ``min_n`` samples)."""
+    parts = [(d, *finger_motion(d, i)) for d in runs]
+    F, F2, act, m = (np.concatenate(x) for x in zip(*[(d.F[t], d.F2[t], d.action[t], mm) for d, t, mm in parts]))
+    zo, zo2 = (np.unravel_index(P.cells(X), P.grid.shape)[0] for X in (F, F2))
+    closed = F[:, CMD] >= 0.25
+    rows = []
+    for a in range(P.n_actions):
+        for b in np.unique(zo[closed & (act == a)]):
+            k = closed & (act == a) & (zo == b)
+            n = np.bincount(m[k], minlength=3)
+            if (n >= min_n).sum() >= 2:
+                up = np.bincount(m[k], weights=zo2[k] > b, minlength=3)
+                rows.append({"action": P.action_name(a), "zo_bin": int(b), "n": n.tolist(),
+                             "rise": [float(u / c) if c else float("nan") for u, c in zip(up, n)]})
+    return rows
 
 
 def _released(data: TaskSamples, phases):

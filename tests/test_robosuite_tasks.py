@@ -1779,3 +1779,52 @@ def test_samples_saved_before_the_width_rate_column_load_with_it_nan(tmp_path):
     for k in ("phase", "action", "success", "episode"):
         np.testing.assert_array_equal(getattr(old, k), getattr(new, k))
     assert len(TaskSamples.concat([old, back])) == 10
+
+
+def test_motion_dependence_finds_a_next_cell_that_depends_on_the_fingers_last_motion_and_no_other(tmp_path, capsys):
+    """``diagnose.finger_motion`` / ``motion_dependence`` / ``motion_rises`` on two-step lift
+    episodes whose second step starts in one cell: the object rises iff the fingers were still
+    over the first step (the G statistic beyond every permutation, ~log 2 nats of excess on the
+    height), or at random (within the null); the first step of each episode has no motion."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import finger_motion, motion_dependence, motion_rises
+
+    L = phases_for("can")[1]
+    up = [L.action_name(a) for a in range(L.n_actions)].index("up1/close")
+    rng = np.random.default_rng(3)
+
+    def episodes(depends):
+        F, F2 = [], []
+        for e in range(400):
+            still = e % 2 == 0
+            rises = still if depends else bool(rng.random() < 0.5)
+            f0 = fv([0, 0, TABLE + 0.05], [0, 0, TABLE + 0.05], 0.03 if still else 0.045, 1.0)
+            f1 = fv([0, 0, TABLE + 0.05], [0, 0, TABLE + 0.05], 0.03, 1.0)
+            z2 = TABLE + (0.07 if rises else 0.05)
+            F += [f0, f1]
+            F2 += [f1, fv([0, 0, z2], [0, 0, z2], 0.03, 1.0)]
+        n = len(F)
+        return TaskSamples(np.array(F), np.array(F2), np.ones(n, np.int8), np.full(n, up, np.int16), np.zeros(n, bool),
+                           np.repeat(np.arange(n // 2), 2))
+
+    dep, indep = episodes(True), episodes(False)
+    t, m = finger_motion(dep, 1)
+    np.testing.assert_array_equal(t, np.arange(1, 800, 2))
+    np.testing.assert_array_equal(m, np.tile([1, 0], 200))  # still, closing
+    got = {r["target"]: r for r in motion_dependence([dep], 1, L, perms=10)}
+    assert got["zo"]["G"] > got["zo"]["null_max"] and got["zo"]["excess"] == pytest.approx(np.log(2), abs=0.02)
+    assert got["cell"]["G"] > got["cell"]["null_max"] and got["w"]["G"] == 0
+    null = {r["target"]: r for r in motion_dependence([indep], 1, L, perms=10)}
+    assert abs(null["zo"]["excess"]) < 0.01
+    rises = motion_rises([dep], 1, L)
+    assert [(r["action"], r["n"], r["rise"][:2]) for r in rises] == [("up1/close", [200, 200, 0], [0.0, 1.0])]
+    run = tmp_path / "can" / "compositional" / "seed_0"
+    run.mkdir(parents=True)
+    dep.save(run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["motion", "--out", str(tmp_path), "--task", "can", "--seeds", "1", "--perms", "5"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 1 + len(L.grid.names) + 1 and out[0].startswith("can/compositional seeds 0-0, 400 lift samples, next cell")
+    assert out[-1] == "  up1/close from object-height bin 4, closed: closing n 200 rose 0.00, still n 200 rose 1.00, opening n 0 rose nan"
