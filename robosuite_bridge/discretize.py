@@ -61,12 +61,13 @@ def finger_rate(F) -> np.ndarray:
     """Column ``W_RATE`` of each feature row; rows without it (samples saved before the column
     existed: NaN) are a clear error naming the first such row."""
     F = np.atleast_2d(F)
-    bad = np.nonzero(~np.isfinite(F[:, W_RATE]))[0] if F.shape[1] > W_RATE else np.arange(len(F))
+    need = f"finger_rate_edges (--lift-fingers) needs the fingers' width rate, feature column {W_RATE}"
+    old = " (samples saved before the column existed cannot be read with it)"
+    if F.shape[1] <= W_RATE:
+        raise ConfigurationError(f"{need}; the feature rows have {F.shape[1]} columns{old}")
+    bad = np.flatnonzero(~np.isfinite(F[:, W_RATE]))
     if len(bad):
-        raise ConfigurationError(f"finger_rate_edges (--lift-fingers) needs the fingers' width rate (feature column "
-                                 f"{W_RATE}); row {int(bad[0])} of {len(F)} has {F.shape[1]} columns"
-                                 + (f", that one {F[bad[0], W_RATE]!r}" if F.shape[1] > W_RATE else "")
-                                 + " (samples saved before the column existed cannot be read with it)")
+        raise ConfigurationError(f"{need}; row {int(bad[0])} of {len(F)} has {F[bad[0], W_RATE]!r} there{old}")
     return F[:, W_RATE]
 
 

@@ -1754,7 +1754,7 @@ def test_lift_fingers_add_the_width_rate_as_the_lifts_last_axis_and_old_samples_
     old[7, W_RATE] = np.nan
     with pytest.raises(ConfigurationError, match="row 7 of 300"):
         L.cells(old)
-    with pytest.raises(ConfigurationError, match="has 15 columns"):
+    with pytest.raises(ConfigurationError, match="have 15 columns"):
         L.cells(F[:, :W_RATE])
     L0.cells(old)  # without the axis the column is never read
 
