@@ -137,7 +137,7 @@ PHASE_OPTIONS = (
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
-    ("--transport-horizon", "transport_horizon", int, "STEPS", "Can: transport's horizon (default 30)"),
+    ("--transport-horizon", "transport_horizon", int, "STEPS", "Can: transport's horizon (default 45 since round 34; the runs before it: 30)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "
      "accumulated command is below CMD (a lift command edge, --lift-close=-0.25: Can's default; off: never)"),

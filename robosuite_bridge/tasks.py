@@ -105,8 +105,11 @@ class TaskSpec:
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
     round 21)."""
     transport_horizon: int = 30
-    """Can: transport's horizon (``TransportDiscretizer.horizon``, steps).  30: at ``+y*1``'s ~2.2 cm
-    a step a hand at y -0.43 crosses 0.03 in ~21, at ``+y*0.5``'s ~1.1 cm it cannot (docs, round 32)."""
+    """Can: transport's horizon (``TransportDiscretizer.horizon``, steps); the field's 30 is the
+    horizon of every run before round 34.  At ``+y*1``'s ~2.2 cm a step a hand at y -0.43 crosses
+    0.03 in ~21, at ``+y*0.5``'s ~1.1 cm it needs ~42 (docs, round 32).  Can: 45 (round 34, by a
+    rule written first: trained on fresh seeds 15-19 of both arms, 483 of 500 final-model episodes
+    against the rule's 477, and none failed at transport; at 30, 11 of round 33's 1,500 did)."""
     lift_brake: float = 0.0
     """> 0: the zig-zag's lift brakes a hand that arrives at or above this xy speed (m/s;
     ``LiftPhase.brake_speed``) with robosuite OSC's zero command before its policy acts (the
@@ -209,7 +212,8 @@ TASKS = {
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True,
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
-                    eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02),
+                    eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02,
+                    transport_horizon=45),
 }
 
 

@@ -1709,15 +1709,18 @@ def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phas
 
 
 def test_transport_horizon_is_an_option_of_can_that_sets_its_transport_phase_only():
-    """``TaskSpec.transport_horizon``: Can's transport phase gets that horizon, every other phase and
-    field stays; the held-out file names it; a task without transport, or no step count, is refused."""
+    """``TaskSpec.transport_horizon``: Can's transport phase gets that horizon (Can's default 45 since
+    round 34; the runs before it 30), every other phase and field stays; the held-out file names a
+    horizon other than the default; a task without transport, or no step count, is refused."""
     from robosuite_bridge.study import heldout_name
 
     can = TASKS["can"]
-    long, default = phases_for(replace(can, transport_horizon=45)), phases_for(can)
-    assert long[2].horizon == 45 and default[2].horizon == 30 and default[2] == TransportDiscretizer()
-    assert replace(long[2], horizon=30) == default[2] and long[:2] + long[3:] == default[:2] + default[3:]
-    assert heldout_name("can", replace(can, transport_horizon=45)) == "heldout_th45.csv"
+    short, default = phases_for(replace(can, transport_horizon=30)), phases_for(can)
+    assert can.transport_horizon == 45 and default[2].horizon == 45 and default[2] == TransportDiscretizer(horizon=45)
+    assert short[2] == TransportDiscretizer() and short[2].horizon == 30
+    assert replace(short[2], horizon=45) == default[2] and short[:2] + short[3:] == default[:2] + default[3:]
+    assert heldout_name("can", replace(can, transport_horizon=30)) == "heldout_th30.csv"
+    assert heldout_name("can", can) == "heldout.csv"
     for bad in (0, 2.5, True):
         with pytest.raises(ConfigurationError, match="transport_horizon"):
             replace(can, transport_horizon=bad)
