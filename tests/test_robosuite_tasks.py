@@ -1669,8 +1669,6 @@ def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phas
     """``diagnose.training_outcomes`` (``robosuite_diagnose.py outcomes``): each training episode
     begun at or after ``after`` steps counted once, as explore or exploit by ``study.is_exploit``
     (the rule ``run`` trains by), as a success or a failure of the phase it ended in."""
-    import runpy
-    from pathlib import Path
 
     from robosuite_bridge.diagnose import training_outcomes
     from robosuite_bridge.study import is_exploit
@@ -1697,15 +1695,23 @@ def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phas
     assert training_outcomes(empty, phases) == {k: {"episodes": 0, "success": 0, **z} for k in ("explore", "exploit")}
     with pytest.raises(ConfigurationError, match="episode order"):
         training_outcomes(TaskSamples(F, F, d.phase, d.action, d.success, d.episode[::-1].copy()), phases)
-    run = tmp_path / "stack" / "compositional" / "seed_0"
-    run.mkdir(parents=True)
-    d.save(run / "samples.npz")
-    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
-    assert main(["outcomes", "--out", str(tmp_path), "--task", "stack", "--seeds", "1", "--after", "3"]) == 0
-    out = capsys.readouterr().out.splitlines()
+    out = _diagnose_run(tmp_path, "stack", d, capsys, "outcomes", "--after", "3")
     assert out[-1] == ("stack/compositional seeds 0-0, episodes begun at or after 3 steps: explore 0 / 1 succeeded "
                        "(0.000), failed in reach 0, lift 1, place 0; exploit 1 / 2 succeeded (0.500), failed in "
                        "reach 0, lift 0, place 1")
+
+
+def _diagnose_run(tmp_path, task, data, capsys, what, *args):
+    """``robosuite_diagnose.py WHAT`` on ``data`` saved as compositional seed 0 of ``task``: its output lines."""
+    import runpy
+    from pathlib import Path
+
+    run = tmp_path / task / "compositional" / "seed_0"
+    run.mkdir(parents=True)
+    data.save(run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main([what, "--out", str(tmp_path), "--task", task, "--seeds", "1", *args]) == 0
+    return capsys.readouterr().out.splitlines()
 
 
 def test_transport_horizon_is_an_option_of_can_that_sets_its_transport_phase_only():
@@ -1789,9 +1795,6 @@ def test_motion_dependence_finds_a_next_cell_that_depends_on_the_fingers_last_mo
     episodes whose second step starts in one cell: the object rises iff the fingers were still
     over the first step (the G statistic beyond every permutation, ~log 2 nats of excess on the
     height), or at random (within the null); the first step of each episode has no motion."""
-    import runpy
-    from pathlib import Path
-
     from robosuite_bridge.diagnose import finger_motion, motion_dependence, motion_rises
 
     L = phases_for("can")[1]
@@ -1823,11 +1826,6 @@ def test_motion_dependence_finds_a_next_cell_that_depends_on_the_fingers_last_mo
     assert abs(null["zo"]["excess"]) < 0.01
     rises = motion_rises([dep], 1, L)
     assert [(r["action"], r["n"], r["rise"][:2]) for r in rises] == [("up1/close", [200, 200, 0], [0.0, 1.0])]
-    run = tmp_path / "can" / "compositional" / "seed_0"
-    run.mkdir(parents=True)
-    dep.save(run / "samples.npz")
-    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
-    assert main(["motion", "--out", str(tmp_path), "--task", "can", "--seeds", "1", "--perms", "5"]) == 0
-    out = capsys.readouterr().out.splitlines()
+    out = _diagnose_run(tmp_path, "can", dep, capsys, "motion", "--perms", "5")
     assert len(out) == 1 + len(L.grid.names) + 1 and out[0].startswith("can/compositional seeds 0-0, 400 lift samples, next cell")
     assert out[-1] == "  up1/close from object-height bin 4, closed: closing n 200 rose 0.00, still n 200 rose 1.00, opening n 0 rose nan"
