@@ -90,6 +90,12 @@ def finger_motion(data: TaskSamples, i: int, dead: float = 1e-3) -> tuple[np.nda
     return t, 1 + (dw > dead).astype(np.int64) - (dw < -dead)
 
 
+def _motion_samples(runs, i: int):
+    """``finger_motion``'s samples of every run, pooled: features, next features, actions, motions."""
+    parts = [(d, *finger_motion(d, i)) for d in runs]
+    return tuple(np.concatenate(x) for x in zip(*[(d.F[t], d.F2[t], d.action[t], m) for d, t, m in parts]))
+
+
 def _g_statistic(stratum: np.ndarray, m: np.ndarray, y: np.ndarray) -> float:
     """The G statistic of m x y summed over strata (2 sum n log(n N / (n_m n_y)) per stratum)."""
     _, k = np.unique(stratum, return_inverse=True)
@@ -111,9 +117,7 @@ def motion_dependence(runs, i: int, P, perms: int = 20, exact_cmd: bool = False,
     carries the small-count bias).  One row per target: ``excess`` = (G - null mean) / 2n, a
     conditional mutual information in nats."""
     rng = np.random.default_rng(seed)
-    parts = [(d, *finger_motion(d, i)) for d in runs]
-    t_data = [(d.F[t], d.F2[t], d.action[t], m) for d, t, m in parts]
-    F, F2, act, m = (np.concatenate(x) for x in zip(*t_data))
+    F, F2, act, m = _motion_samples(runs, i)
     key = P.cells(F).astype(np.int64) * P.n_actions + act
     if exact_cmd:
         key = key * 11 + np.rint(5 * (F[:, CMD] + 1)).astype(np.int64)
@@ -137,8 +141,7 @@ def motion_rises(runs, i: int, P, min_n: int = 30) -> list[dict]:
     """Phase ``i``'s (a lift's) samples with the gripper commanded closed (command >= 0.25): per
     action and object-height bin, the fraction whose object rose a height bin, by the fingers'
     motion over the previous step (rows where at least two motions have ``min_n`` samples)."""
-    parts = [(d, *finger_motion(d, i)) for d in runs]
-    F, F2, act, m = (np.concatenate(x) for x in zip(*[(d.F[t], d.F2[t], d.action[t], mm) for d, t, mm in parts]))
+    F, F2, act, m = _motion_samples(runs, i)
     zo, zo2 = (np.unravel_index(P.cells(X), P.grid.shape)[0] for X in (F, F2))
     closed = F[:, CMD] >= 0.25
     rows = []
