@@ -25,7 +25,7 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["finger_motion", "lift_starts", "motion_dependence", "motion_rises", "lift_table", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
+__all__ = ["finger_motion", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
            "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures", "training_outcomes"]
 
 
@@ -96,11 +96,15 @@ def _motion_samples(runs, i: int):
     return tuple(np.concatenate(x) for x in zip(*[(d.F[t], d.F2[t], d.action[t], m) for d, t, m in parts]))
 
 
-def _g_statistic(stratum: np.ndarray, m: np.ndarray, y: np.ndarray) -> float:
-    """The G statistic of m x y summed over strata (2 sum n log(n N / (n_m n_y)) per stratum)."""
-    _, k = np.unique(stratum, return_inverse=True)
-    _, y = np.unique(y, return_inverse=True)
-    k, y, nm, ny = k.ravel(), y.ravel(), int(m.max()) + 1, int(y.max()) + 1
+def _codes(x: np.ndarray) -> np.ndarray:
+    """x's values as dense codes 0 .. n_distinct - 1."""
+    return np.unique(x, return_inverse=True)[1].ravel()
+
+
+def _g_statistic(k: np.ndarray, m: np.ndarray, y: np.ndarray) -> float:
+    """The G statistic of m x y summed over strata k (2 sum n log(n N / (n_m n_y)) per stratum);
+    k and y dense codes (``_codes``)."""
+    nm, ny = int(m.max()) + 1, int(y.max()) + 1
     idx, n = np.unique((k * nm + m) * ny + y, return_counts=True)
     km, yy = np.divmod(idx, ny)
     kk = km // nm
@@ -123,15 +127,16 @@ def motion_dependence(runs, i: int, P, perms: int = 20, exact_cmd: bool = False,
         key = key * 11 + np.rint(5 * (F[:, CMD] + 1)).astype(np.int64)
     c2 = P.cells(F2)
     targets = [("cell", c2)] + list(zip(P.grid.names, np.unravel_index(c2, P.grid.shape)))
-    order = np.argsort(key, kind="stable")
+    order, k = np.argsort(key, kind="stable"), _codes(key)
     rows = []
     for name, y in targets:
+        y = _codes(y)
         null = np.empty(perms)
         for j in range(perms):  # m permuted within strata: sorted by (stratum, a random key)
             mp = np.empty_like(m)
             mp[order] = m[np.lexsort((rng.random(len(m)), key))]
-            null[j] = _g_statistic(key, mp, y)
-        g = _g_statistic(key, m, y)
+            null[j] = _g_statistic(k, mp, y)
+        g = _g_statistic(k, m, y)
         rows.append({"target": name, "n": len(m), "G": g, "null_mean": float(null.mean()), "null_sd": float(null.std()),
                      "null_max": float(null.max()), "excess": (g - float(null.mean())) / 2 / len(m)})
     return rows
