@@ -46,7 +46,15 @@
     # how often the object rose a height bin with the gripper closed, by that motion
     python benchmarks/robosuite_diagnose.py motion --out DIR --task can --seeds 15 [--perms 20] [--exact-cmd on]
 
-``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes`` and ``motion`` read samples only (no simulator); ``trace``, ``drop``,
+    # why the final model acts as it does at a phase's cells: each sampled action's n, stay, the
+    # evaluation model's lowered reward and Q, the explorer's Q (phase options and --pessimism-by apply)
+    python benchmarks/robosuite_diagnose.py values --out DIR --task can --seed 28 --phase 3 --cells 1513
+    # where an action moves the object: the median displacement along its move per step, by the
+    # object's absolute position (two of x, y, z), pooled over the seeds' samples of the phase
+    python benchmarks/robosuite_diagnose.py moves --out DIR --task can --seeds 5 --seed0 25 --phase 3 \
+        --action +y*1 --rows z=0.85,0.9,0.94,0.98,1.05 --cols y=0.15,0.2,0.24,0.27,0.3
+
+``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``motion``, ``values`` and ``moves`` read samples only (no simulator); ``trace``, ``drop``,
 ``grasp`` and ``descend`` run robosuite.
 """
 
@@ -68,10 +76,12 @@ from catmdp.errors import ConfigurationError, run_reporting  # noqa: E402
 from robosuite_bridge.diagnose import (  # noqa: E402
     LIFT_OUTCOMES,
     MOTIONS,
+    cell_values,
     lift_starts,
     lift_table,
     motion_dependence,
     motion_rises,
+    object_moves,
     pair_outcomes,
     raised_and_held,
     release_ends,
@@ -105,7 +115,7 @@ def _outcome_text(kind: str, c: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
-                                     "outcomes", "motion"))
+                                     "outcomes", "motion", "values", "moves"))
     ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -157,6 +167,8 @@ def main(argv=None) -> int:
                     help="pairs: the (cell, action) pairs of --phase, actions by name (603:-z*1,604:-z*1)")
     ap.add_argument("--xy", default=None, metavar="E1,E2,...",
                     help="pairs: also by the hand's xy distance from the object's axis, these bin edges (m)")
+    ap.add_argument("--cells", default=None, metavar="C1,C2", help="values: the cells of --phase")
+    ap.add_argument("--action", default=None, metavar="NAME", help="moves: an action of --phase by name (+y*1)")
     ap.add_argument("--source", choices=("own", "lift"), default="own",
                     help="pairs: the run's own samples, or the Lift samples it recycles (binned by its cells)")
     a = ap.parse_args(argv)
@@ -230,6 +242,37 @@ def main(argv=None) -> int:
             band = "" if r["lo"] == -np.inf else f"  xy [{1000 * r['lo']:g}, {1000 * r['hi']:g}) mm"
             print(f"  ({r['cell']}, {P.action_name(r['action'])}){band}: n={r['n']:4d} stay {r['stay']:.2f} "
                   f"goal {r['goal']:.2f}")
+        return 0
+    if a.what == "values":
+        i = a.phase % len(phases)
+        P = phases[i]
+        try:
+            cells = [int(x) for x in (a.cells or "").split(",") if x]
+        except ValueError:
+            ap.error(f"--cells takes cell indices C1,C2, got {a.cells!r}")
+        if not cells or min(cells) < 0 or max(cells) >= P.n_cells:
+            ap.error(f"values needs --cells, indices of {P.name}'s {P.n_cells} cells, got {a.cells!r}")
+        print(f"{a.task}/{a.method} seed {a.seed}, phase {P.name}, evaluation model {spec.pessimism}:")
+        for r in cell_values(phases, samples(a.seed), sources(a.seed), i, cells, 0.95, spec.pessimism):
+            print(f"  ({r['cell']}, {P.action_name(r['action'])}): n={r['n']:5d} stay {r['stay']:.2f} R {r['R']:+.3f} "
+                  f"Q {r['Q']:+.3f} explorer Q {r['Q_explore']:+.3f}{'  <- chosen' if r['chosen'] else ''}")
+        return 0
+    if a.what == "moves":
+        i = a.phase % len(phases)
+        P = phases[i]
+        names = {P.action_name(k): k for k in range(P.n_actions)}
+        if a.action not in names or not np.any(P.moves[names[a.action]][:3]):
+            ap.error(f"moves needs --action, one of {P.name}'s moves {sorted(n for n, k in names.items() if np.any(P.moves[k][:3]))}")
+        bins = [(q, tuple(float(x) for x in e.split(",") if x)) for q, _, e in (b.partition("=") for b in (a.rows, a.cols))]
+        if any(q not in ("x", "y", "z") or len(e) < 2 for q, e in bins):
+            ap.error(f"moves needs --rows and --cols AXIS=E1,E2,... with AXIS x, y or z, got {a.rows!r}, {a.cols!r}")
+        data = TaskSamples.concat([samples(s) for s in range(a.seed0, a.seed0 + a.seeds)])
+        (rq, _), (cq, _) = bins
+        print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, phase {P.name}, {a.action}: the object's "
+              f"median move along it per step, by its {rq} (rows) and {cq}:")
+        for r in object_moves(data, i, P.moves[names[a.action]], names[a.action], *bins):
+            print(f"  {rq} [{r[rq][0]:g}, {r[rq][1]:g}) {cq} [{r[cq][0]:g}, {r[cq][1]:g}): n={r['n']:5d} "
+                  f"median {1000 * r['median']:5.1f} mm")
         return 0
     if a.what == "outcomes":
         pooled: dict = {}

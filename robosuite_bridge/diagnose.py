@@ -17,6 +17,7 @@ from .tasks import (
     GOAL,
     OBJ,
     LiftPhase,
+    PhaseExplorer,
     PlaceDiscretizer,
     TaskSamples,
     phase_data,
@@ -25,7 +26,7 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["finger_motion", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
+__all__ = ["cell_values", "finger_motion", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "object_moves", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
            "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures", "training_outcomes"]
 
 
@@ -50,6 +51,52 @@ def pair_outcomes(data: TaskSamples, i: int, P, pairs, xy_edges=()) -> list[dict
                          "stay": float(np.mean(c2[b] == cell)) if n else float("nan"),
                          "goal": float(np.mean(goal[b])) if n else float("nan")})
     return rows
+
+
+def cell_values(phases, data: TaskSamples, sources, i: int, cells, gamma: float = 0.95,
+                pessimism: Pessimism = NO_PESSIMISM) -> list[dict]:
+    """Why the evaluated policy (``study.greedy_chooser``'s) acts as it does at phase ``i``'s
+    ``cells``: per (cell, action) pair sampled there, ``n`` (own and ``sources``' samples, as
+    the model), the fraction that stayed in the cell, the evaluation model's mean reward ``R``
+    (lowered by ``pessimism``) and ``Q`` = R + gamma T V (V the composite optimum's values on
+    phase i), the explorer's ``Q_explore`` (``PhaseExplorer``, no pessimism), and whether the
+    policy ``chosen`` it."""
+    P = phases[i]
+    sources = sources or {}
+    d = phase_data(data, sources.get(i), i, P)
+    est, plain = (phase_estimate(d, i, P, pessimism=p) for p in (pessimism, NO_PESSIMISM))
+    ex = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
+    _, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, pessimism)
+    k = np.asarray(est.counts.sum(axis=1)).ravel()
+    Q = est.R_float + gamma * (est.counts @ np.asarray(pol.values[i], float)) / np.maximum(k, 1)
+    stay = np.asarray(plain.counts[np.arange(len(plain.pairs)), plain.pairs[:, 0]]).ravel() / np.maximum(plain.n, 1)
+    rows = []
+    for cell in cells:
+        for j in np.flatnonzero(est.pairs[:, 0] == cell):
+            a = int(est.pairs[j, 1])
+            rows.append({"cell": int(cell), "action": a, "n": int(est.n[j]), "stay": float(stay[j]),
+                         "R": float(est.R_float[j]), "Q": float(Q[j]), "Q_explore": float(ex.q[i][cell, a]),
+                         "chosen": bool(pol.tables[i][cell] == a)})
+    return rows
+
+
+def object_moves(data: TaskSamples, i: int, move: np.ndarray, action: int, rows, cols, min_n: int = 5) -> list[dict]:
+    """Phase ``i``'s samples of ``action`` (its hand displacement ``move``): the median object
+    displacement along the move per step (m), by bins of the object's absolute position, ``rows``
+    and ``cols`` each ``(axis, edges)`` with axis one of x, y, z (cells with ``min_n`` samples)."""
+    m = (data.phase == i) & (data.action == action)
+    o, o2 = data.F[m][:, OBJ], data.F2[m][:, OBJ]
+    along = (o2 - o) @ (np.asarray(move[:3], float) / np.linalg.norm(move[:3]))
+    (ra, re), (ca, ce) = rows, cols
+    r, c = (np.digitize(o[:, "xyz".index(ax)], e) for ax, e in ((ra, re), (ca, ce)))
+    out = []
+    for bi in range(1, len(re)):
+        for bj in range(1, len(ce)):
+            k = (r == bi) & (c == bj)
+            if k.sum() >= min_n:
+                out.append({ra: (re[bi - 1], re[bi]), ca: (ce[bj - 1], ce[bj]), "n": int(k.sum()),
+                            "median": float(np.median(along[k]))})
+    return out
 
 
 def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2) -> dict:

@@ -165,11 +165,12 @@ class Pessimism:
     pair (a self-loop with reward 0, the potential-difference reward of no motion): a pair
     seen n times moves as observed with weight n / (n + stay) only, so a rare lucky
     transition is not trusted.  ``stay_phases``: the phases (by name) that get them; None:
-    every phase."""
+    every phase.  ``reward_by``: (phase name, c) pairs whose c replaces ``reward`` there."""
 
     reward: float = 0.0
     stay: int = 0
     stay_phases: tuple[str, ...] | None = None
+    reward_by: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not (np.isfinite(self.reward) and self.reward >= 0):
@@ -180,6 +181,16 @@ class Pessimism:
                                              or not all(isinstance(p, str) for p in self.stay_phases)):
             raise ConfigurationError(f"Pessimism.stay_phases must be None or a tuple of phase names, "
                                      f"got {self.stay_phases!r}")
+        for item in self.reward_by:
+            if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)
+                    and isinstance(item[1], (int, float)) and np.isfinite(item[1]) and item[1] >= 0):
+                raise ConfigurationError(f"Pessimism.reward_by takes (phase name, c >= 0) pairs, got {item!r}")
+        if len({p for p, _ in self.reward_by}) < len(self.reward_by):
+            raise ConfigurationError(f"Pessimism.reward_by names a phase twice: {self.reward_by!r}")
+
+    def reward_for(self, phase: str) -> float:
+        """The c of the phase named ``phase``: its ``reward_by`` entry, else ``reward``."""
+        return float(dict(self.reward_by).get(phase, self.reward))
 
     def stay_for(self, phase: str) -> int:
         """The "no effect" pseudo-samples per pair of the phase named ``phase``."""

@@ -132,11 +132,23 @@ def on_off(text: str) -> bool:
     return t == "on"
 
 
+def phase_values(text: str) -> tuple[tuple[str, float], ...]:
+    """An argparse ``type``: ``PHASE=C,...`` as (phase, c) pairs (``--pessimism-by place=0.1``)."""
+    try:
+        return tuple((p.strip(), float(c)) for p, _, c in (x.partition("=") for x in text.split(",") if x))
+    except ValueError:
+        raise ConfigurationError(f"expected PHASE=C,... (e.g. place=0.1), got {text!r}") from None
+
+
 PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
+    ("--place-y", "place_y", bin_edges, "E1,E2", "place's y edges (offsets from the goal, m; a leading minus "
+     "needs --place-y=-0.3,...; default: its xy edges)"),
+    ("--pessimism-by", "eval_pessimism_by", phase_values, "PHASE=C", "the evaluation models' c in the phases "
+     "named (default: eval_pessimism in every phase)"),
     ("--transport-horizon", "transport_horizon", int, "STEPS", "Can: transport's horizon (default 45 since round 34; the runs before it: 30)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "
@@ -160,7 +172,7 @@ PHASE_OPTIONS = (
 def add_phase_options(ap) -> None:
     """``PHASE_OPTIONS`` on an argparse parser: a run made with one must be read with it too."""
     for flag, name, typ, metavar, text in PHASE_OPTIONS:
-        ap.add_argument(flag, type=typ, default=None, metavar=metavar,
+        ap.add_argument(flag, dest=name, type=typ, default=None, metavar=metavar,
                         help=f"{text}; TaskSpec.{name}: train, evaluate and diagnose a run with the same")
 
 
@@ -459,6 +471,9 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
         (["recyclereach" + ("on" if spec.recycle_reach else "off")] if spec.recycle_reach != d.recycle_reach else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
+        (["py" + "-".join(f"{e:g}" for e in spec.place_y)] if spec.place_y != d.place_y else []) + \
+        (["pby" + "-".join(f"{p}{c:g}" for p, c in spec.eval_pessimism_by)]
+         if spec.eval_pessimism_by != d.eval_pessimism_by else []) + \
         ([f"th{spec.transport_horizon}"] if spec.transport_horizon != d.transport_horizon else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

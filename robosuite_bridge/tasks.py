@@ -91,6 +91,11 @@ class TaskSpec:
     place only five seeds' final models placed 96 of 100 held-out cans against 84 (round 17)."""
     eval_stay_phases: tuple[str, ...] | None = None
     """The phases that get ``eval_stay`` (``Pessimism.stay_phases``); None: every phase."""
+    eval_pessimism_by: tuple[tuple[str, float], ...] = ()
+    """Per-phase values of c that replace ``eval_pessimism`` in the phases they name
+    (``Pessimism.reward_by``): () : none.  An option (docs, round 37): Can's place pairs that
+    exploit episodes sample thousands of times pay c / sqrt(n) ~ 0.02 a step, their
+    alternatives ~0.2, ten times the place's best shaping reward a step."""
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
@@ -104,6 +109,11 @@ class TaskSpec:
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
     round 21)."""
+    place_y: tuple[float, ...] = ()
+    """Place's y edges (``PlaceDiscretizer.edges_y``, offsets from the goal, m); () : its xy edges.
+    An option (docs, round 37): Can's place cell y offset [-0.20, -0.10) holds bin 2's divider
+    wall (y 0.27-0.29, the goal at 0.40), which stops a can carried below its top, while the
+    cell's nearer part is free."""
     transport_horizon: int = 30
     """Can: transport's horizon (``TransportDiscretizer.horizon``, steps); the field's 30 is the
     horizon of every run before round 34.  At ``+y*1``'s ~2.2 cm a step a hand at y -0.43 crosses
@@ -173,11 +183,16 @@ class TaskSpec:
     ten seeds placed 192 of 200 held-out nuts against fix 21's 177 (round 16, fix 25)."""
 
     def __post_init__(self):
-        Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases)  # validates them when the spec is made
-        unknown = sorted(set(self.eval_stay_phases or ()) - set(self.phases))
-        if unknown:
-            raise ConfigurationError(f"task {self.name!r}: eval_stay_phases {unknown} are not among its phases "
-                                     f"{list(self.phases)}")
+        Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases,  # validates them when the spec is made
+                  self.eval_pessimism_by)
+        for key, named in (("eval_stay_phases", self.eval_stay_phases or ()),
+                           ("eval_pessimism_by", [p for p, _ in self.eval_pessimism_by])):
+            if unknown := sorted(set(named) - set(self.phases)):
+                raise ConfigurationError(f"task {self.name!r}: {key} names {unknown}, not among its phases "
+                                         f"{list(self.phases)}")
+        if self.place_y and ("place" not in self.phases or list(self.place_y) != sorted(set(self.place_y))):
+            raise ConfigurationError(f"task {self.name!r}: place_y must be increasing edges of a place phase, "
+                                     f"got {self.place_y!r} (phases {list(self.phases)})")
         if not 0.0 <= self.turn_handle <= 1.0:
             raise ConfigurationError(f"turn_handle must lie in [0, 1] (a normalized command), got {self.turn_handle!r}")
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
@@ -202,8 +217,9 @@ class TaskSpec:
 
     @property
     def pessimism(self) -> Pessimism:
-        """The evaluation models' lower bounds (``eval_pessimism``, ``eval_stay``, ``eval_stay_phases``)."""
-        return Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases)
+        """The evaluation models' lower bounds (``eval_pessimism``, ``eval_stay``, ``eval_stay_phases``,
+        ``eval_pessimism_by``)."""
+        return Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases, self.eval_pessimism_by)
 
 
 TASKS = {
@@ -501,6 +517,9 @@ class PlaceDiscretizer(_Phase):
 
     edges_xy: tuple[float, ...] = (-0.10, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.10)
     edges_z: tuple[float, ...] = (-0.06, -0.03, -0.01, 0.01, 0.03, 0.08)
+    edges_y: tuple[float, ...] = ()
+    """The y axis's edges where they differ from ``edges_xy`` (() : ``edges_xy``).  Can: a y edge
+    at bin 2's divider wall (``TaskSpec.place_y``; docs, round 37)."""
     edges_w: tuple[float, ...] = (0.075,)
     edges_cmd: tuple[float, ...] = (0.0,)
     magnitudes: tuple[float, ...] = (1.0, 0.3)
@@ -511,7 +530,7 @@ class PlaceDiscretizer(_Phase):
 
     @property
     def grid(self):
-        return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd),
+        return Grid((self.edges_xy, self.edges_y or self.edges_xy, self.edges_z, self.edges_w, self.edges_cmd),
                     ("dx", "dy", "dz", "w", "cmd"))
 
     done_cell = property(lambda s: s.grid.n_cells)
@@ -721,11 +740,11 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # ~0.37 m short of it: release prior box 6 cm.  Can and Nut carry ~0.35 m: with
             # horizon 40 the successful place phases took median 33 / 36 steps, max 40 (cut
             # off; seed 0, 25k-30k steps), horizon 60 (measured, see docs)
-            out.append(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
-                       if spec.name == "can" else
-                       PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
-                                        random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
-                       if spec.name == "nut" else PlaceDiscretizer())
+            out.append(replace(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
+                               if spec.name == "can" else
+                               PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
+                                                random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
+                               if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y))
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
     return tuple(out)
@@ -817,7 +836,7 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
-                    exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward,
+                    exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward_for(ph.name),
                     stay=pessimism.stay_for(ph.name))
 
 

@@ -244,6 +244,62 @@ def test_stay_phases_must_name_the_tasks_phases():
         Pessimism(0.0, 3, "place")
 
 
+def test_pessimism_by_replaces_c_in_the_named_phases_only(stack_data):
+    """Pessimism(0, reward_by=(("place", 1.0),)): place's estimate is Pessimism(1)'s, reach's and lift's c = 0's."""
+    phases = phases_for("stack")
+    plain = build_task_models(stack_data, phases)
+    every = build_task_models(stack_data, phases, pessimism=Pessimism(1.0))
+    place = build_task_models(stack_data, phases, pessimism=Pessimism(0.0, reward_by=(("place", 1.0),)))
+    assert Pessimism(0.5, reward_by=(("place", 0.1),)).reward_for("place") == 0.1
+    assert Pessimism(0.5, reward_by=(("place", 0.1),)).reward_for("lift") == 0.5
+    for ph, p, a, e in zip(phases, place.ests, plain.ests, every.ests):
+        want, other = (e, a) if ph.name == "place" else (a, e)
+        np.testing.assert_array_equal(p.R_float, want.R_float)
+        assert np.any(p.R_float != other.R_float)
+
+
+def test_pessimism_by_is_checked_where_it_is_made():
+    import argparse
+
+    from robosuite_bridge import study
+    for bad in ((("place", -1.0),), (("place", float("nan")),), ("place",), (("place", 0.1), ("place", 0.2))):
+        with pytest.raises(ValueError, match="reward_by"):
+            Pessimism(1.0, reward_by=bad)
+    with pytest.raises(ValueError, match="'stack'.*eval_pessimism_by.*'transport'"):
+        replace(TASKS["stack"], eval_pessimism_by=(("transport", 0.1),))
+    can = replace(TASKS["can"], eval_pessimism_by=(("place", 0.1),))
+    assert can.pessimism.reward_for("place") == 0.1 and can.pessimism.reward_for("lift") == 1.0
+    assert study.heldout_name("can", can) == "heldout_pbyplace0.1.csv"
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--pessimism-by", "place=0.1,lift=0.5"])) == \
+        {"eval_pessimism_by": (("place", 0.1), ("lift", 0.5))}
+    with pytest.raises(SystemExit):
+        ap.parse_args(["--pessimism-by", "place=x"])
+
+
+def test_place_y_splits_the_y_axis_alone():
+    """TaskSpec.place_y: place's dy edges, dx's unchanged; a sample's cell splits by its side of the new edge."""
+    from robosuite_bridge import study
+    from robosuite_bridge.tasks import GOAL, OBJ, WIDE_XY
+    ys = tuple(sorted(WIDE_XY + (-0.16,)))
+    can = replace(TASKS["can"], place_y=ys)
+    P0, P = phases_for("can")[3], phases_for(can)[3]
+    assert P.grid.shape == (13, 14) + P0.grid.shape[2:] and P.edges_xy == P0.edges_xy == WIDE_XY
+    F = np.zeros((2, N_TASK_FEAT))
+    F[:, OBJ] = [[0.17, 0.22, 0.93], [0.17, 0.26, 0.93]]   # before and at bin 2's divider wall
+    F[:, GOAL] = [0.198, 0.402, 1.0]
+    c0, c = P0.cells(F), P.cells(F)
+    assert c0[0] == c0[1] and c[0] != c[1]
+    assert np.unravel_index(c, P.grid.shape)[1].tolist() == [2, 3]
+    assert study.heldout_name("can", can) == "heldout_py" + "-".join(f"{e:g}" for e in ys) + ".csv"
+    for bad in ((0.1, -0.1), (0.1, 0.1)):
+        with pytest.raises(ValueError, match="place_y"):
+            replace(TASKS["can"], place_y=bad)
+    with pytest.raises(ValueError, match="place_y"):
+        replace(TASKS["lift"], place_y=(0.1,))
+
+
 def test_pessimism_rejects_bad_bounds():
     for bad in (dict(reward=-1.0), dict(reward=float("nan")), dict(stay=-1), dict(stay=1.5), dict(stay=True)):
         with pytest.raises(ValueError, match="Pessimism"):
@@ -1102,6 +1158,90 @@ def test_pair_outcomes_count_where_each_pairs_samples_went(tmp_path, capsys, sta
     with pytest.raises(SystemExit):  # read by --source lift only
         main(args + ["--lift-samples", str(tmp_path / "lift.npz")])
     assert "would be ignored" in capsys.readouterr().err
+
+
+def test_cell_values_are_the_evaluation_models_q_and_the_policy_maximises_them(tmp_path, capsys, stack_data):
+    """``diagnose.cell_values`` (``robosuite_diagnose.py values``): per action sampled at a cell,
+    its n and stay as counted, R the lowered mean reward, Q = R + gamma T V of the composite's
+    values; the evaluated policy's action there has the largest Q; Q_explore is the explorer's."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import cell_values
+
+    phases, pes = phases_for("stack"), Pessimism(1.0, 3)
+    P, m = phases[2], stack_data.phase == 2
+    c, act = P.cells(stack_data.F[m]), stack_data.action[m]
+    c2 = np.where(stack_data.success[m], P.done_cell, P.cells(stack_data.F2[m]))  # a success enters done
+    cells, n = np.unique(c, return_counts=True)
+    top = [int(x) for x in cells[np.argsort(-n)[:3]]]
+    rows = cell_values(phases, stack_data, {}, 2, top, 0.95, pes)
+    ex = PhaseExplorer(stack_data, phases, 0.95, 0.0)
+    pol = solve_task(build_task_models(stack_data, phases, pessimism=pes), 0.95)
+    for cell in top:
+        mine = [r for r in rows if r["cell"] == cell]
+        assert sorted(r["action"] for r in mine) == np.unique(act[c == cell]).tolist()
+        for r in mine:
+            k = (c == cell) & (act == r["action"])
+            assert r["n"] == k.sum() and r["stay"] == pytest.approx(np.mean(c2[k] == cell), abs=1e-12)
+            assert r["Q_explore"] == ex.q[2][cell, r["action"]]
+        assert sum(r["chosen"] for r in mine) == 1  # Bellman: V(cell) = max_a Q(cell, a), taken by the policy
+        assert next(r["Q"] for r in mine if r["chosen"]) == pytest.approx(max(r["Q"] for r in mine), abs=1e-6)
+        assert max(r["Q"] for r in mine) == pytest.approx(pol.values[2][cell], abs=1e-6)
+    low = cell_values(phases, stack_data, {}, 2, top[:1], 0.95, Pessimism(0.0, 3))
+    assert all(r["R"] > q["R"] for r, q in zip(low, rows))  # c / sqrt(n) lowers every mean
+    study_run = tmp_path / "stack" / "compositional" / "seed_0"
+    study_run.mkdir(parents=True)
+    stack_data.save(study_run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["values", "--out", str(tmp_path), "--task", "stack", "--phase", "2", "--cells", str(top[0])]) == 0
+    assert "<- chosen" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["values", "--out", str(tmp_path), "--task", "stack", "--phase", "2", "--cells", str(P.n_cells)])
+    assert "values needs --cells" in capsys.readouterr().err
+
+
+def test_object_moves_are_median_displacements_along_the_move_by_position_bin(tmp_path, capsys):
+    """``diagnose.object_moves`` (``robosuite_diagnose.py moves``): bins of the object's absolute
+    position, the median of its displacement projected on the move's direction, bins under
+    ``min_n`` samples left out."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import object_moves
+    from robosuite_bridge.tasks import OBJ
+
+    P = phases_for("can")[3]
+    up = next(k for k in range(P.n_actions) if P.action_name(k) == "+y*1")
+    n = 40
+    F = np.zeros((n, N_TASK_FEAT))
+    F[:, OBJ] = np.column_stack([np.full(n, 0.15), np.repeat([0.22, 0.26], n // 2), np.tile([0.92, 0.96], n // 2)])
+    F2 = F.copy()
+    blocked = (F[:, OBJ][:, 1] > 0.24) & (F[:, OBJ][:, 2] < 0.94)
+    F2[:, OBJ.start + 1] += np.where(blocked, 0.002, 0.02)
+    F2[:, OBJ.start] += 0.5  # sideways motion does not count along +y
+    F2[:, OBJ.start + 2] += 0.01
+    F2[:3, OBJ.start + 1] -= 0.1  # three outliers do not move a median
+    data = TaskSamples(F, F2, np.full(n, 3, np.int8), np.full(n, up, np.int16), np.zeros(n, bool), np.zeros(n, np.int64))
+    rows = object_moves(data, 3, P.moves[up], up, ("z", (0.9, 0.94, 0.98)), ("y", (0.2, 0.24, 0.3)))
+    got = {(r["z"], r["y"]): (r["n"], round(r["median"], 6)) for r in rows}
+    assert got == {((0.9, 0.94), (0.2, 0.24)): (10, 0.02), ((0.9, 0.94), (0.24, 0.3)): (10, 0.002),
+                   ((0.94, 0.98), (0.2, 0.24)): (10, 0.02), ((0.94, 0.98), (0.24, 0.3)): (10, 0.02)}
+    assert object_moves(data, 3, P.moves[up], up, ("z", (0.9, 0.94, 0.98)), ("y", (0.2, 0.24, 0.3)), min_n=11) == []
+    down, rise = (next(k for k in range(P.n_actions) if P.action_name(k) == x) for x in ("-y*1", "+z*1"))
+    assert object_moves(data, 3, P.moves[down], up, ("z", (0.9, 0.98)), ("y", (0.2, 0.3)))[0]["median"] < 0
+    assert object_moves(data, 3, P.moves[rise], up, ("z", (0.9, 0.98)), ("y", (0.2, 0.3)))[0]["median"] == \
+        pytest.approx(0.01)
+    run = tmp_path / "can" / "compositional" / "seed_0"
+    run.mkdir(parents=True)
+    data.save(run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    args = ["moves", "--out", str(tmp_path), "--task", "can", "--seeds", "1", "--phase", "3", "--action", "+y*1"]
+    assert main(args + ["--rows", "z=0.9,0.94,0.98", "--cols", "y=0.2,0.24,0.3"]) == 0
+    assert "z [0.9, 0.94) y [0.24, 0.3): n=   10 median   2.0 mm" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(args + ["--rows", "speed=0.9,1", "--cols", "y=0.2,0.3"])
+    assert "AXIS=E1,E2" in capsys.readouterr().err
 
 
 def test_diagnose_theorem3_and_trace_build_a_reuse_run_with_its_lift_samples(tmp_path, capsys, stack_data):
