@@ -225,10 +225,10 @@ def main(argv=None) -> int:
             print("  " + " ".join(f"{q} [{r[q][0]:g}, {r[q][1]:g})" for q, _ in bins) + f": n={r['n']:4d} "
                   + " ".join(f"{o} {r[o]:.3f}" for o in LIFT_OUTCOMES))
         return 0
+    i = a.phase % len(phases)  # pairs, values, moves and trace: --phase, its actions by name
+    P = phases[i]
+    names = {P.action_name(k): k for k in range(P.n_actions)}
     if a.what == "pairs":
-        i = a.phase % len(phases)
-        P = phases[i]
-        names = {P.action_name(k): k for k in range(P.n_actions)}
         try:
             pairs = [(int(c), names[n]) for c, _, n in (x.partition(":") for x in (a.pairs or "").split(",") if x)]
         except (KeyError, ValueError):
@@ -244,8 +244,6 @@ def main(argv=None) -> int:
                   f"goal {r['goal']:.2f}")
         return 0
     if a.what == "values":
-        i = a.phase % len(phases)
-        P = phases[i]
         try:
             cells = [int(x) for x in (a.cells or "").split(",") if x]
         except ValueError:
@@ -258,9 +256,6 @@ def main(argv=None) -> int:
                   f"Q {r['Q']:+.3f} explorer Q {r['Q_explore']:+.3f}{'  <- chosen' if r['chosen'] else ''}")
         return 0
     if a.what == "moves":
-        i = a.phase % len(phases)
-        P = phases[i]
-        names = {P.action_name(k): k for k in range(P.n_actions)}
         if a.action not in names or not np.any(P.moves[names[a.action]][:3]):
             ap.error(f"moves needs --action, one of {P.name}'s moves {sorted(n for n, k in names.items() if np.any(P.moves[k][:3]))}")
         bins = [(q, tuple(float(x) for x in e.split(",") if x)) for q, _, e in (b.partition("=") for b in (a.rows, a.cols))]
@@ -310,7 +305,7 @@ def main(argv=None) -> int:
     at = placements(a, (a.seed, 1_000_000))
     env = TaskEnv(a.task, a.seed)
     try:
-        rows = trace_failures(env, phases, data, a.phase % len(phases), a.episodes, at,
+        rows = trace_failures(env, phases, data, i, a.episodes, at,
                               pessimism=spec.pessimism, last=a.last, sources=sources(a.seed))
     finally:
         env.close()
