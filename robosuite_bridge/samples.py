@@ -183,7 +183,8 @@ class Pessimism:
                                      f"got {self.stay_phases!r}")
         for item in self.reward_by:
             if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)
-                    and isinstance(item[1], (int, float)) and np.isfinite(item[1]) and item[1] >= 0):
+                    and isinstance(item[1], (int, float)) and not isinstance(item[1], bool)
+                    and np.isfinite(item[1]) and item[1] >= 0):
                 raise ConfigurationError(f"Pessimism.reward_by takes (phase name, c >= 0) pairs, got {item!r}")
         if len({p for p, _ in self.reward_by}) < len(self.reward_by):
             raise ConfigurationError(f"Pessimism.reward_by names a phase twice: {self.reward_by!r}")

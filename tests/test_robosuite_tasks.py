@@ -262,7 +262,8 @@ def test_pessimism_by_is_checked_where_it_is_made():
     import argparse
 
     from robosuite_bridge import study
-    for bad in ((("place", -1.0),), (("place", float("nan")),), ("place",), (("place", 0.1), ("place", 0.2))):
+    for bad in ((("place", -1.0),), (("place", float("nan")),), (("place", True),), ("place",),
+                (("place", 0.1), ("place", 0.2))):
         with pytest.raises(ValueError, match="reward_by"):
             Pessimism(1.0, reward_by=bad)
     with pytest.raises(ValueError, match="'stack'.*eval_pessimism_by.*'transport'"):
