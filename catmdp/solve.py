@@ -15,7 +15,8 @@ Conventions, used everywhere in catmdp:
 - Bad input raises ``catmdp.errors.SolverError`` (naming the offending state);
   an iterative solver that runs out of iterations raises ``ConvergenceError``.
 - Every float result carries a *guaranteed* bound ``bound >= ||values - v*||_inf``
-  (up to float64 round-off in the last sweep, i.e. ~1e-15 relative), derived
+  (up to float64 round-off in the last sweep, which the correction below multiplies by
+  gamma/(1-gamma): ~1e-14 of ||values|| at gamma 0.99), derived
   from the MacQueen / span-seminorm bounds: for any vector V with D = BV - V
   (D = 0 at terminal states),
 

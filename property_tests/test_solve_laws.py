@@ -102,7 +102,9 @@ def test_warm_start_same_answer(M, g, data):
     cold = value_iteration(M, g, tol=1e-8)
     V0 = np.array(data.draw(st.lists(st.floats(-50, 50), min_size=M.n_states, max_size=M.n_states)))
     warm = value_iteration(M, g, tol=1e-8, warm_start=V0)
-    assert np.abs(cold.values - warm.values).max() <= cold.bound + warm.bound + 1e-12
+    # the bounds hold up to the round-off of the last sweep, which the MacQueen correction multiplies by
+    # gamma / (1 - gamma): relative to the values, as in the other laws here (found at 300 and gamma 0.99)
+    assert np.abs(cold.values - warm.values).max() <= cold.bound + warm.bound + 1e-10 * (1 + np.abs(cold.values).max())
     pol = np.array([data.draw(st.sampled_from(M.actions_at(s).tolist() or [-1]))
                     for s in range(M.n_states)])
     for method in ("vi", "mpi", "pi"):
