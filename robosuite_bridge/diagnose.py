@@ -53,6 +53,11 @@ def pair_outcomes(data: TaskSamples, i: int, P, pairs, xy_edges=()) -> list[dict
     return rows
 
 
+def _stayed(est) -> np.ndarray:
+    """Per pair of an estimate without pseudo-samples, the fraction of its samples that stayed in its cell."""
+    return np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
+
+
 def cell_values(phases, data: TaskSamples, sources, i: int, cells, gamma: float = 0.95,
                 pessimism: Pessimism = NO_PESSIMISM) -> list[dict]:
     """Why the evaluated policy (``study.greedy_chooser``'s) acts as it does at phase ``i``'s
@@ -69,7 +74,7 @@ def cell_values(phases, data: TaskSamples, sources, i: int, cells, gamma: float 
     _, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, pessimism)
     k = np.asarray(est.counts.sum(axis=1)).ravel()
     Q = est.R_float + gamma * (est.counts @ np.asarray(pol.values[i], float)) / np.maximum(k, 1)
-    stay = np.asarray(plain.counts[np.arange(len(plain.pairs)), plain.pairs[:, 0]]).ravel() / np.maximum(plain.n, 1)
+    stay = _stayed(plain)
     rows = []
     for cell in cells:
         for j in np.flatnonzero(est.pairs[:, 0] == cell):
@@ -305,7 +310,7 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     still = P.still if isinstance(P, PlaceDiscretizer) else np.zeros(P.n_actions, bool)
     sources = sources or {}
     est = phase_estimate(phase_data(data, sources.get(phase), phase, P), phase, P)
-    stay = np.asarray(est.counts[np.arange(len(est.pairs)), est.pairs[:, 0]]).ravel() / np.maximum(est.n, 1)
+    stay = _stayed(est)
     index = est.pair_index()
     choose, (pol, _) = greedy_chooser(phases, data, sources, gamma, None, pessimism)
     steps: list[tuple[np.ndarray, np.ndarray, int, int]] = []
