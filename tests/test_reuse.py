@@ -80,10 +80,11 @@ def test_recycle_warm_equals_cold_float():
     old = solve.value_iteration(base, 0.95, tol=1e-9)
     cold = solve.value_iteration(new, 0.95, tol=1e-9)
     warm = recycle(new, old, 0.95, tol=1e-9)
-    assert np.max(np.abs(cold.values - warm.values)) <= cold.bound + warm.bound
+    slack = 1e-10 * (1 + np.abs(cold.values).max())  # the last sweep's round-off, as in the solve laws
+    assert np.max(np.abs(cold.values - warm.values)) <= cold.bound + warm.bound + slack
     assert warm.iterations <= cold.iterations
     warm_pi = recycle(new, old, 0.95, method="pi")
-    assert np.max(np.abs(warm_pi.values - cold.values)) <= warm_pi.bound + cold.bound
+    assert np.max(np.abs(warm_pi.values - cold.values)) <= warm_pi.bound + cold.bound + slack
 
 
 def test_recycle_warm_equals_cold_exact():
