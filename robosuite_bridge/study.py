@@ -25,10 +25,12 @@ eval_steps, fallback_steps, outcomes, wall_s``; one CSV for all, one PNG per tas
 from __future__ import annotations
 
 import csv
+import glob
 import io
 import json
 import sys
 import time
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
@@ -609,6 +611,77 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
     return out
 
 
+def outcome_counts(text: str, where: str) -> Counter:
+    """A row's ``outcomes`` (``lift_horizon=1;success=9``) as a Counter; ``where`` names the row in errors."""
+    out: Counter = Counter()
+    for item in filter(None, text.split(";")):
+        kind, _, n = item.partition("=")
+        if not kind or not n.isdigit():
+            raise ConfigurationError(f"{where}: outcome {item!r} is not KIND=COUNT")
+        out[kind] += int(n)
+    return out
+
+
+def final_episodes(paths) -> dict[tuple, Counter]:
+    """The final models' evaluation episodes in the CSVs ``paths``, per (task, method, seed):
+    outcome counts summed over every row of a ``heldout*.csv`` and the last checkpoint's row of
+    any other (a run's ``curve.csv``).  A file named twice (e.g. through a link) counts once;
+    a row whose outcomes do not add up to its ``eval_episodes`` is an error naming it."""
+    out: dict[tuple, Counter] = {}
+    for path in dict.fromkeys(Path(p).resolve() for p in paths):
+        rows = _read(path)
+        if not path.name.startswith("heldout"):
+            last: dict[tuple, dict] = {}
+            for r in rows:
+                k = (r["task"], r["method"], int(r["seed"]))
+                if k not in last or int(r["train_steps"]) > int(last[k]["train_steps"]):
+                    last[k] = r
+            rows = list(last.values())
+        for r in rows:
+            where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
+            c = outcome_counts(r["outcomes"], where)
+            if c.total() != int(r["eval_episodes"]):
+                raise ConfigurationError(f"{where}: outcomes add up to {c.total()}, not its {r['eval_episodes']} episodes")
+            out.setdefault((r["task"], r["method"], int(r["seed"])), Counter()).update(c)
+    return out
+
+
+def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
+    """Two arms' ``final_episodes`` paired by (task, method, seed): per pair each arm's wins of
+    its episodes, B's wins less A's and each arm's failures by kind; then the pooled row
+    ``key None`` with the two-sided Fisher exact p of the two arms' pooled counts.  The arms
+    must hold the same keys with the same episode counts (the same placements)."""
+    if set(a) != set(b):
+        raise ConfigurationError(f"unpaired runs: only in A {sorted(set(a) - set(b))}, only in B {sorted(set(b) - set(a))}")
+    rows = []
+    for k in sorted(a) + [None]:
+        ca, cb = (sum(x.values(), Counter()) for x in (a, b)) if k is None else (a[k], b[k])
+        if ca.total() != cb.total():
+            raise ConfigurationError(f"{k}: {ca.total()} episodes in A, {cb.total()} in B (not the same placements)")
+        wa, wb, n = ca["success"], cb["success"], ca.total()
+        row = {"key": k, "episodes": n, "a": wa, "b": wb, "b_minus_a": wb - wa,
+               "a_failures": {f: v for f, v in sorted(ca.items()) if f != "success"},
+               "b_failures": {f: v for f, v in sorted(cb.items()) if f != "success"}}
+        if k is None:
+            row["p"] = float(stats.fisher_exact([[wa, n - wa], [wb, n - wb]]).pvalue)
+        rows.append(row)
+    return rows
+
+
+def paired_markdown(rows: list[dict]) -> str:
+    """``paired`` as a markdown table."""
+    def fails(d):
+        return ", ".join(f"{k} {v}" for k, v in d.items()) or "-"
+
+    lines = ["| task / method / seed | episodes | A | B | B - A | A's failures | B's failures |", "|" + " --- |" * 7]
+    for r in rows:
+        p = "< 0.001" if r.get("p", 1) < 0.001 else f"{r.get('p', 1):.3f}"
+        key = f"all (two-sided Fisher p {p})" if r["key"] is None else " / ".join(map(str, r["key"]))
+        lines.append(f"| {key} | {r['episodes']} | {r['a']} | {r['b']} | {r['b_minus_a']:+d} | "
+                     f"{fails(r['a_failures'])} | {fails(r['b_failures'])} |")
+    return "\n".join(lines)
+
+
 def steps_text(v) -> str:
     """A step count in a markdown table: ``12,345``, or ``never`` for None."""
     return "never" if v is None else f"{int(v):,}"
@@ -764,7 +837,19 @@ def main(argv=None) -> int:
     ap.add_argument("--curves", default=None, metavar="CSV",
                     help="with --summary: also the rows of this curves.csv (e.g. docs/img/study_curves.csv) for the "
                          "task/method pairs OUT has no run of")
+    ap.add_argument("--paired", nargs=2, default=None, metavar=("A", "B"),
+                    help="run nothing: print two arms' final-model episodes paired by task, method and seed; each arm "
+                         "a comma-separated list of CSV globs (heldout*.csv: every row; a curve.csv: its last checkpoint)")
     a = ap.parse_args(argv)
+    if a.paired:
+        arms = []
+        for arm in a.paired:
+            paths = [p for g in arm.split(",") if g for p in sorted(glob.glob(g))]
+            if not paths:
+                raise ConfigurationError(f"--paired: no CSV matches {arm!r}")
+            arms.append(final_episodes(paths))
+        print(paired_markdown(paired(*arms)))
+        return 0
     tasks = [t for t in a.tasks.split(",") if t]
     methods = [m for m in a.methods.split(",") if m]
     for t in tasks:

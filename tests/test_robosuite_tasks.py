@@ -805,6 +805,52 @@ def test_success_interval_is_the_exact_binomial_one_and_p_below_is_fishers_tail(
     assert got["p_below"] < 0.05 and got["met"] is False
 
 
+def _curve_csv(path, rows):
+    from robosuite_bridge import study
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    study._write(path, [{"task": "can", "method": "compositional", "seed": s, "train_steps": t, "eval_episodes": n,
+                         "outcomes": o} for s, t, n, o in rows])
+    return str(path)
+
+
+def test_paired_finals_count_the_last_checkpoint_and_every_heldout_row_once(tmp_path):
+    """A curve.csv gives its last checkpoint (not an earlier, better one), a heldout*.csv every
+    row; a file reached twice counts once; the pooled row's p is Fisher's two-sided test."""
+    from scipy import stats
+
+    from robosuite_bridge import study
+
+    a = [_curve_csv(tmp_path / "a/seed_1/curve.csv", [(1, 5000, 10, "success=10"), (1, 9000, 10, "lift_abort=3;success=7")]),
+         _curve_csv(tmp_path / "a/h/heldout.csv", [(1, 9000, 20, "success=20"), (2, 9000, 20, "place_horizon=2;success=18")])]
+    b = [_curve_csv(tmp_path / "b/seed_1/curve.csv", [(1, 9000, 10, "success=10")]),
+         _curve_csv(tmp_path / "b/h/heldout.csv", [(1, 9000, 20, "reach_horizon=1;success=19"), (2, 9000, 20, "success=20")])]
+    ea = study.final_episodes(a + [str(tmp_path / "a/seed_1/../seed_1/curve.csv")])
+    assert ea == {("can", "compositional", 1): {"success": 27, "lift_abort": 3},
+                  ("can", "compositional", 2): {"success": 18, "place_horizon": 2}}
+    rows = study.paired(ea, study.final_episodes(b))
+    assert [(r["a"], r["b"], r["b_minus_a"]) for r in rows] == [(27, 29, 2), (18, 20, 2), (45, 49, 4)]
+    assert rows[0]["a_failures"] == {"lift_abort": 3} and rows[0]["b_failures"] == {"reach_horizon": 1}
+    assert rows[-1]["p"] == pytest.approx(stats.fisher_exact([[45, 5], [49, 1]]).pvalue)
+    assert "+4" in study.paired_markdown(rows) and "lift_abort 3" in study.paired_markdown(rows)
+
+
+def test_paired_finals_refuse_unpaired_or_unequal_arms(tmp_path):
+    from robosuite_bridge import study
+
+    one = study.final_episodes([_curve_csv(tmp_path / "a/curve.csv", [(1, 9000, 10, "success=10")])])
+    with pytest.raises(ConfigurationError, match=r"only in B \[\('can', 'compositional', 2\)\]"):
+        study.paired(one, study.final_episodes([_curve_csv(tmp_path / "b/curve.csv", [(2, 9000, 10, "success=10")])]))
+    with pytest.raises(ConfigurationError, match="10 episodes in A, 20 in B"):
+        study.paired(one, study.final_episodes([_curve_csv(tmp_path / "c/curve.csv", [(1, 9000, 20, "success=20")])]))
+    with pytest.raises(ConfigurationError, match="add up to 9, not its 10"):
+        study.final_episodes([_curve_csv(tmp_path / "d/curve.csv", [(1, 9000, 10, "success=9")])])
+    with pytest.raises(ConfigurationError, match="'success9' is not KIND=COUNT"):
+        study.final_episodes([_curve_csv(tmp_path / "e/curve.csv", [(1, 9000, 10, "success9")])])
+    with pytest.raises(ConfigurationError, match="no CSV matches"):
+        study.main(["--paired", str(tmp_path / "none*.csv"), str(tmp_path / "a/curve.csv")])
+
+
 def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
     """Every successful place transition enters the done cell (terminal, no actions), in the
     composed models and in the baseline: no policy can collect the task reward twice, so
