@@ -659,7 +659,7 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
         if ca.total() != cb.total():
             raise ConfigurationError(f"{k}: {ca.total()} episodes in A, {cb.total()} in B (not the same placements)")
         wa, wb, n = ca["success"], cb["success"], ca.total()
-        row = {"key": k, "episodes": n, "a": wa, "b": wb, "b_minus_a": wb - wa,
+        row: dict = {"key": k, "episodes": n, "a": wa, "b": wb, "b_minus_a": wb - wa,
                "a_failures": {f: v for f, v in sorted(ca.items()) if f != "success"},
                "b_failures": {f: v for f, v in sorted(cb.items()) if f != "success"}}
         if k is None:
