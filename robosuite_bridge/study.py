@@ -627,22 +627,24 @@ def final_episodes(paths) -> dict[tuple, Counter]:
     outcome counts summed over every row of a ``heldout*.csv`` and the last checkpoint's row of
     any other (a run's ``curve.csv``).  A file named twice (e.g. through a link) counts once;
     a row whose outcomes do not add up to its ``eval_episodes`` is an error naming it."""
+    def key(r):
+        return r["task"], r["method"], int(r["seed"])
+
     out: dict[tuple, Counter] = {}
     for path in dict.fromkeys(Path(p).resolve() for p in paths):
         rows = _read(path)
         if not path.name.startswith("heldout"):
             last: dict[tuple, dict] = {}
             for r in rows:
-                k = (r["task"], r["method"], int(r["seed"]))
-                if k not in last or int(r["train_steps"]) > int(last[k]["train_steps"]):
-                    last[k] = r
+                if key(r) not in last or int(r["train_steps"]) > int(last[key(r)]["train_steps"]):
+                    last[key(r)] = r
             rows = list(last.values())
         for r in rows:
             where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
             c = outcome_counts(r["outcomes"], where)
             if c.total() != int(r["eval_episodes"]):
                 raise ConfigurationError(f"{where}: outcomes add up to {c.total()}, not its {r['eval_episodes']} episodes")
-            out.setdefault((r["task"], r["method"], int(r["seed"])), Counter()).update(c)
+            out.setdefault(key(r), Counter()).update(c)
     return out
 
 
@@ -660,8 +662,8 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
             raise ConfigurationError(f"{k}: {ca.total()} episodes in A, {cb.total()} in B (not the same placements)")
         wa, wb, n = ca["success"], cb["success"], ca.total()
         row: dict = {"key": k, "episodes": n, "a": wa, "b": wb, "b_minus_a": wb - wa,
-               "a_failures": {f: v for f, v in sorted(ca.items()) if f != "success"},
-               "b_failures": {f: v for f, v in sorted(cb.items()) if f != "success"}}
+                     "a_failures": {f: v for f, v in sorted(ca.items()) if f != "success"},
+                     "b_failures": {f: v for f, v in sorted(cb.items()) if f != "success"}}
         if k is None:
             row["p"] = float(stats.fisher_exact([[wa, n - wa], [wb, n - wb]]).pvalue)
         rows.append(row)
