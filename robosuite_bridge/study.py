@@ -844,6 +844,10 @@ def main(argv=None) -> int:
                          "a comma-separated list of CSV globs (heldout*.csv: every row; a curve.csv: its last checkpoint)")
     a = ap.parse_args(argv)
     if a.paired:
+        flag = {x.dest: x.option_strings[0] for x in ap._actions}
+        ignored = sorted(flag[k] for k, v in vars(a).items() if k != "paired" and v != ap.get_default(k))
+        if ignored:
+            raise ConfigurationError(f"--paired reads only its two arms' CSVs; it would ignore {', '.join(ignored)}")
         arms = []
         for arm in a.paired:
             paths = [p for g in arm.split(",") if g for p in sorted(glob.glob(g))]

@@ -849,6 +849,8 @@ def test_paired_finals_refuse_unpaired_or_unequal_arms(tmp_path):
         study.final_episodes([_curve_csv(tmp_path / "e/curve.csv", [(1, 9000, 10, "success9")])])
     with pytest.raises(ConfigurationError, match="no CSV matches"):
         study.main(["--paired", str(tmp_path / "none*.csv"), str(tmp_path / "a/curve.csv")])
+    with pytest.raises(ConfigurationError, match="would ignore --pessimism-by, --tasks"):  # as --curves without --summary
+        study.main(["--paired", "x", "y", "--tasks", "can", "--pessimism-by", "place=0"])
 
 
 def test_success_is_absorbing_so_values_stay_below_the_task_reward(stack_data):
