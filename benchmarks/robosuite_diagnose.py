@@ -28,8 +28,9 @@
     # the final models' forward-moving check and Theorem 3 report (as a run prints it at its
     # last checkpoint unless --no-report), for runs made with --no-report
     python benchmarks/robosuite_diagnose.py theorem3 --out DIR --task nut --seeds 5
-    # the lift phases' starts (hand xy speed, height over the grasp point) against losing the
-    # object early (the lift's abort within --early steps) and running out the lift's horizon
+    # the lift phases' starts (hand xy speed, height over the grasp point; or the object's rise
+    # over the phase) against losing the object early (the lift's abort within --early steps)
+    # and running out the lift's horizon
     python benchmarks/robosuite_diagnose.py lift --out DIR --task can --seeds 5 [--rows speed=0.03,0.06] [--cols dz=0,0.005]
 
     # where a phase's (cell, action) pairs went in a run's samples (or in the Lift samples it
@@ -147,7 +148,8 @@ def main(argv=None) -> int:
                          "e.g. hold0/close*3,up1/close")
     ap.add_argument("--rows", default="speed=0.03,0.06", metavar="Q=E1,E2,...",
                     help="lift: the table's rows, a quantity at the lift's start (speed: the hand's xy speed, m/s; "
-                         "dx, dy, dz: the hand's offset to the grasp point, m) and its interior bin edges")
+                         "dx, dy, dz: the hand's offset to the grasp point, m; rise: the object's rise over the phase, m) "
+                         "and its interior bin edges")
     ap.add_argument("--cols", default="dz=0,0.005", metavar="Q=E1,E2,...", help="lift: the table's columns, as --rows")
     ap.add_argument("--early", type=int, default=6, help="lift: a lift that lost the object within this many steps")
     ap.add_argument("--open", choices=("gripper", "task"), default="gripper",

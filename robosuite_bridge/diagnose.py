@@ -264,7 +264,8 @@ def release_table(offsets, success, radii=(0, 0.003, 0.005, 0.0075, 0.01, 0.015,
 
 def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     """Per episode that entered the lift phase, at the phase's first step: the hand's xy
-    ``speed`` and its offset to the grasp point (``dx``, ``dy``, ``dz``); and whether the
+    ``speed`` and its offset to the grasp point (``dx``, ``dy``, ``dz``); how far the object
+    rose over the phase (``rise``: its height after the last step less at the first); and whether the
     phase ended by losing the object (``LiftPhase.lost`` after its last step) within its
     first ``early`` steps (``lost``); whether it ran its whole ``LiftPhase.horizon`` without
     raising the object (``horizon``: ``run_task_episode``'s ``lift_horizon``)."""
@@ -277,6 +278,7 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     off = data.F[start][:, HAND] - data.F[start][:, OBJ]
     P = phases[k]
     return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dx": off[:, 0], "dy": off[:, 1], "dz": off[:, 2],
+            "rise": data.F2[end][:, OBJ][:, 2] - data.F[start][:, OBJ][:, 2],
             "lost": P.lost(data.F2[end]) & (n <= early), "horizon": (n >= P.horizon) & ~P.goal(data.F2[end])}
 
 

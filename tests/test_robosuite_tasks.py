@@ -1121,6 +1121,7 @@ def test_lift_starts_count_the_lifts_that_lose_the_object_early_or_run_out_their
     assert st["horizon"].tolist() == [False, False, False, True, False, True, False]
     assert lift_starts(d, phases, early=7)["lost"].tolist() == [True, False, True, False, False, False, False]
     assert np.allclose(st["dx"], 0.0) and np.allclose(st["dy"], 0.0)
+    assert np.allclose(st["rise"], [0, 0, 0, 0, 0.3, 0, 0])  # episode 5 raised the can 0.3 m; the rest left it on the table
     table = lift_table(st, ("speed", (0.03, 0.06)), ("dz", (0.0, 0.005)))
     assert [(t["speed"][0], t["dz"][0], t["n"], t["lost"], t["horizon"]) for t in table] == [
         (-np.inf, 0.0, 1, 0.0, 0.0), (-np.inf, 0.005, 4, 0.0, 0.5), (0.03, -np.inf, 1, 0.0, 0.0),
