@@ -147,8 +147,8 @@ def main(argv=None) -> int:
                     help="grasp: instead of the scripted close and rise, the lift phase's actions (the last repeats), "
                          "e.g. hold0/close*3,up1/close")
     ap.add_argument("--rows", default="speed=0.03,0.06", metavar="Q=E1,E2,...",
-                    help="lift: the table's rows, a quantity at the lift's start (speed: the hand's xy speed, m/s; "
-                         "dx, dy, dz: the hand's offset to the grasp point, m; rise: the object's rise over the phase, m) "
+                    help="lift: the table's rows, a quantity of each lift (at its start, speed: the hand's xy speed, m/s; "
+                         "dx, dy, dz: the hand's offset to the grasp point, m; over the phase, rise: the object's rise, m) "
                          "and its interior bin edges")
     ap.add_argument("--cols", default="dz=0,0.005", metavar="Q=E1,E2,...", help="lift: the table's columns, as --rows")
     ap.add_argument("--early", type=int, default=6, help="lift: a lift that lost the object within this many steps")
