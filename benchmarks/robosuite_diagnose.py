@@ -305,7 +305,7 @@ def main(argv=None) -> int:
 
     data = samples(a.seed)
     at = placements(a, (a.seed, 1_000_000))
-    env = TaskEnv(a.task, a.seed)
+    env = TaskEnv(a.task, a.seed, spec)
     try:
         rows = trace_failures(env, phases, data, i, a.episodes, at,
                               pessimism=spec.pessimism, last=a.last, sources=sources(a.seed))

@@ -143,6 +143,9 @@ def phase_values(text: str) -> tuple[tuple[str, float], ...]:
 
 
 PHASE_OPTIONS = (
+    ("--raise-height", "raise_height", float, "DZ", "the lift's raised: the grasp point DZ m above the table "
+     "column (default: the task's: Lift and Stack 0.04, Nut 0.08, Can 0.20); Lift run with Can's 0.20 gives the "
+     "samples Can's reuse needs"),
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
@@ -204,6 +207,7 @@ def sources_for(method: str, task: str, lift: TaskSamples | None, spec: TaskSpec
     if method == "reuse":
         if task not in ("stack", "can"):
             raise ConfigurationError(f"reuse is defined for stack and can (reach and lift from Lift), not {task!r}")
+        reaches_raised(task, lift, spec or TASKS[task])
         return {0: lift, 1: lift}, (0, 1)
     if method == "recycle":
         if task != "can":
@@ -212,6 +216,20 @@ def sources_for(method: str, task: str, lift: TaskSamples | None, spec: TaskSpec
         mode = "order" if spec.recycle_order else "refine"
         return {i: (mode, lift) for i in ((0, 1) if spec.recycle_reach else (1,))}, ()
     raise ConfigurationError(f"unknown method {method!r} (compositional, baseline, reuse, recycle)")
+
+
+def reaches_raised(task: str, lift: TaskSamples, spec: TaskSpec) -> None:
+    """Reuse's frozen lift is built from ``lift`` alone: it knows a path to ``task``'s
+    ``raised`` only if some of its lift samples end there.  Lift's own (raise height 0.04)
+    end at 0.04, below Can's 0.20: ``ConfigurationError``, naming the highest rise."""
+    ph = phases_for(spec)[1]
+    at = lift.phase == 1
+    if not at.any() or not ph.goal(lift.F2[at]).any():
+        top = float(np.max(lift.F2[at, 5] - lift.F2[at, 8])) if at.any() else float("nan")
+        raise ConfigurationError(
+            f"reuse on {task}: none of the {int(at.sum())} Lift lift samples reaches {task}'s raised (grasp point "
+            f"{spec.raise_height:g} m above the table column; their highest rise {top:.3f} m), so the reused lift "
+            f"has no path to it: give Lift samples of a run with --raise-height {spec.raise_height:g}")
 
 
 def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: int, eval_episodes: int,
@@ -233,7 +251,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                                  "would extend that run (a table's directory of links is for --summary and "
                                  "--heldout); give the run's own directory as --out, or copy it with cp -rL")
     own_env = env is None
-    env = env or TaskEnv(task, seed)
+    env = env or TaskEnv(task, seed, spec)
     (root / "episodes").mkdir(parents=True, exist_ok=True)
     eps, rows = resume(root)
 
@@ -421,7 +439,7 @@ def first_steps(root, upto: int) -> TaskSamples:
 
 
 def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSpec | None = None,
-            log=print, env_for=TaskEnv, placements=HELDOUT, upto: int | None = None,
+            log=print, env_for=None, placements=HELDOUT, upto: int | None = None,
             method: str = "compositional", lift_for=None) -> list[dict]:
     """Run the final model of each finished run ``OUT/<task>/<method>/seed_K`` (its
     ``samples.npz``; with ``upto``, its model after ``upto`` training steps, ``first_steps``,
@@ -433,6 +451,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
     if method == "baseline":
         raise ConfigurationError("--heldout runs the zig-zag's models (compositional, reuse, recycle), not baseline")
     spec = spec or TASKS[task]
+    env_for = env_for or (lambda t, s: TaskEnv(t, s, spec))
     phases = phases_for(spec)
     base = Path(out) / task / method
     rows = []
@@ -459,7 +478,8 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
     """``heldout.csv``, with a suffix for each setting that differs from ``TASKS[task]``, the
     held-out placements and the final model: ``heldout_p3_stay2_at0-1000000_upto25000.csv``."""
     d = TASKS[task]
-    parts = ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
+    parts = ([f"raise{spec.raise_height:g}"] if spec.raise_height != d.raise_height else []) + \
+        ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
         ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \

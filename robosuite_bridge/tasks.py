@@ -193,6 +193,9 @@ class TaskSpec:
         if self.place_y and ("place" not in self.phases or list(self.place_y) != sorted(set(self.place_y))):
             raise ConfigurationError(f"task {self.name!r}: place_y must be increasing edges of a place phase, "
                                      f"got {self.place_y!r} (phases {list(self.phases)})")
+        if isinstance(self.raise_height, bool) or not 0.0 < self.raise_height < 0.5:
+            raise ConfigurationError(f"task {self.name!r}: raise_height is the lift's rise in (0, 0.5) m above the "
+                                     f"table column, got {self.raise_height!r}")
         if not 0.0 <= self.turn_handle <= 1.0:
             raise ConfigurationError(f"turn_handle must lie in [0, 1] (a normalized command), got {self.turn_handle!r}")
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
@@ -730,8 +733,9 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                  close_cap=spec.lift_close_cap,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:
-                                 # 106 of 114 lift failures at the horizon; measured, see docs)
-                                 horizon=40 if spec.name == "can" else 25))
+                                 # 106 of 114 lift failures at the horizon; measured, see docs).
+                                 # A lift above Nut's 0.08 (Lift raised to Can's 0.20) gets Can's
+                                 horizon=40 if spec.name == "can" or h > 0.08 else 25))
         elif p == "transport":
             T = TransportDiscretizer(horizon=spec.transport_horizon)
             out.append(replace(T, edges_y=spec.transport_y) if spec.transport_y else T)
@@ -1223,7 +1227,7 @@ class TaskEnv:
     (peg2) xy and z = table + 0.17 (4 cm above the peg top, 0.95 m), shifted by handle - nut
     centre; Can: centre of the can's bin-2 quadrant at z = bin floor + 0.2."""
 
-    def __init__(self, task: str, seed: int = 0):
+    def __init__(self, task: str, seed: int = 0, spec: TaskSpec | None = None):
         from .env import EnvConfig, LiftEnv, silence_robosuite_macros
 
         silence_robosuite_macros()
@@ -1233,7 +1237,9 @@ class TaskEnv:
             refactor_composite_controller_config,
         )
 
-        self.spec = TASKS[task]
+        self.spec = spec or TASKS[task]
+        if self.spec.name != task:
+            raise ConfigurationError(f"TaskEnv({task!r}) was given the spec of task {self.spec.name!r}")
         part = load_part_controller_config(default_controller="OSC_POSE" if self.spec.servo_yaw else "OSC_POSITION")
         ctrl = refactor_composite_controller_config(part, "Panda", ["right"])
         env = robosuite.make(self.spec.env_name, robots="Panda", controller_configs=ctrl, has_renderer=False,
@@ -1307,6 +1313,12 @@ class TaskEnv:
         return float(np.arctan2(m[1, 0], m[0, 0])), float(np.arctan2(u[1], u[0]))
 
     def success(self):
+        """robosuite's ``_check_success()``; Lift's with a ``raise_height`` other than its 0.04
+        (robosuite's threshold): the cube above the table by that height, so that a Lift run
+        with Can's 0.20 (``--raise-height``) lifts as high as Can's ``raised`` (Can reuse)."""
+        if self.spec.name == "lift" and self.spec.raise_height != TASKS["lift"].raise_height:
+            cube_z = float(self.env.sim.data.body_xpos[self.env.cube_body_id][2])
+            return cube_z > self.table_z + self.spec.raise_height
         return bool(self.env._check_success())
 
     def feature_vector(self):

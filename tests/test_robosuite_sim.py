@@ -256,3 +256,35 @@ def test_task_features_end_with_the_fingers_width_rate():
             F = F2
     finally:
         env.close()
+
+
+def test_lift_raised_to_cans_height_succeeds_there_only():
+    """``TaskEnv("lift", spec=raise_height 0.20)``: success (the episode's end) is the cube 0.20 m
+    above the table, Can's ``raised``; at Lift's own 0.04 it is robosuite's ``_check_success()``."""
+    from dataclasses import replace
+
+    from catmdp.errors import ConfigurationError
+    from robosuite_bridge.tasks import TASKS, TaskEnv, phases_for
+
+    hi = replace(TASKS["lift"], raise_height=0.20)
+    with pytest.raises(ConfigurationError, match="spec of task 'lift'"):
+        TaskEnv("can", 0, hi)
+    envs = TaskEnv("lift", 0), TaskEnv("lift", 0, hi)
+    try:
+        got = []
+        for e in envs:
+            e.reset([0, 0])
+            joint = e.env.cube.joints[0]
+            for rise in (0.0, 0.10, 0.25):
+                q = e.env.sim.data.get_joint_qpos(joint).copy()
+                q[2] = e.table_z + rise + 0.021
+                e.env.sim.data.set_joint_qpos(joint, q)
+                e.env.sim.forward()
+                F = e.feature_vector()
+                assert e.success() == bool(phases_for(e.spec)[-1].goal(F)[0])
+                got.append(e.success())
+        assert envs[0].success() == bool(envs[0].env._check_success())
+        assert got == [False, True, True, False, False, True]
+    finally:
+        for e in envs:
+            e.close()

@@ -2019,3 +2019,34 @@ def test_motion_dependence_finds_a_next_cell_that_depends_on_the_fingers_last_mo
     out = _diagnose_run(tmp_path, "can", dep, capsys, "motion", "--perms", "5")
     assert len(out) == 1 + len(L.grid.names) + 1 and out[0].startswith("can/compositional seeds 0-0, 400 lift samples, next cell")
     assert out[-1] == "  up1/close from object-height bin 4, closed: closing n 200 rose 0.00, still n 200 rose 1.00, opening n 0 rose nan"
+
+
+def test_reuse_needs_lift_samples_that_reach_the_tasks_raised(stack_data):
+    """Can reuse: the frozen lift is built from Lift's samples alone, so they must reach Can's
+    ``raised`` (0.20 above the table column); Lift's own end at 0.04.  ``--raise-height``
+    (``TaskSpec.raise_height``) makes a Lift run lift as high, and names itself in held-out files."""
+    from robosuite_bridge import study
+
+    low = stack_data
+    assert low.phase.tolist().count(1) > 0 and np.any(phases_for("stack")[1].goal(low.F2[low.phase == 1]))
+    src, frozen = study.sources_for("reuse", "stack", low)  # Stack's raised is Lift's
+    assert frozen == (0, 1) and src == {0: low, 1: low}
+    with pytest.raises(ConfigurationError, match=r"reuse on can: none of the \d+ Lift lift samples .* "
+                                                 r"--raise-height 0\.2"):
+        study.sources_for("reuse", "can", low)
+    F2 = low.F2.copy()
+    last = np.flatnonzero(low.phase == 1)[-1]
+    F2[last, 5] = F2[last, 8] + 0.21  # one lift sample ends above Can's raised
+    high = replace(low, F2=F2)
+    assert study.sources_for("reuse", "can", high) == ({0: high, 1: high}, (0, 1))
+    ap = __import__("argparse").ArgumentParser()
+    study.add_phase_options(ap)
+    over = study.phase_overrides(ap.parse_args(["--raise-height", "0.2"]))
+    assert over == {"raise_height": 0.2}
+    hi = replace(TASKS["lift"], **over)
+    lift_phase = phases_for(hi)[1]
+    assert lift_phase.d.raise_height == 0.2 and lift_phase.horizon == 40 and phases_for("lift")[1].horizon == 25
+    assert study.heldout_name("lift", hi) == "heldout_raise0.2.csv"
+    for bad in (0.0, -0.1, 0.5, True):
+        with pytest.raises(ConfigurationError, match="raise_height"):
+            replace(TASKS["lift"], raise_height=bad)
