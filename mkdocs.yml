@@ -14,6 +14,43 @@ nav:
   - Performance: performance.md
   - robosuite: robosuite.md
   - robosuite study: robosuite_study.md
+  - robosuite study rounds:
+      - Commands of every round: rounds/commands.md
+      - Round 5: rounds/round_05.md
+      - Round 6: rounds/round_06.md
+      - Round 7: rounds/round_07.md
+      - Round 8: rounds/round_08.md
+      - Round 9: rounds/round_09.md
+      - Round 10: rounds/round_10.md
+      - Round 11: rounds/round_11.md
+      - Round 12: rounds/round_12.md
+      - Round 13: rounds/round_13.md
+      - Round 14: rounds/round_14.md
+      - Round 15: rounds/round_15.md
+      - Round 16: rounds/round_16.md
+      - Round 17: rounds/round_17.md
+      - Round 18: rounds/round_18.md
+      - Round 19: rounds/round_19.md
+      - Round 20: rounds/round_20.md
+      - Round 21: rounds/round_21.md
+      - Round 22: rounds/round_22.md
+      - Round 23: rounds/round_23.md
+      - Round 24: rounds/round_24.md
+      - Round 25: rounds/round_25.md
+      - Round 26: rounds/round_26.md
+      - Round 27: rounds/round_27.md
+      - Round 28: rounds/round_28.md
+      - Round 29: rounds/round_29.md
+      - Round 30: rounds/round_30.md
+      - Round 31: rounds/round_31.md
+      - Round 32: rounds/round_32.md
+      - Round 33: rounds/round_33.md
+      - Round 34: rounds/round_34.md
+      - Round 35: rounds/round_35.md
+      - Round 36: rounds/round_36.md
+      - Round 37: rounds/round_37.md
+      - Round 38: rounds/round_38.md
+      - Round 39: rounds/round_39.md
   - API reference: api.md
 plugins:
   - search
