@@ -207,6 +207,7 @@ def sources_for(method: str, task: str, lift: TaskSamples | None, spec: TaskSpec
     if method == "reuse":
         if task not in ("stack", "can"):
             raise ConfigurationError(f"reuse is defined for stack and can (reach and lift from Lift), not {task!r}")
+        lift = at_rest_of(lift, task)
         reaches_raised(task, lift, spec or TASKS[task])
         return {0: lift, 1: lift}, (0, 1)
     if method == "recycle":
@@ -216,6 +217,26 @@ def sources_for(method: str, task: str, lift: TaskSamples | None, spec: TaskSpec
         mode = "order" if spec.recycle_order else "refine"
         return {i: (mode, lift) for i in ((0, 1) if spec.recycle_reach else (1,))}, ()
     raise ConfigurationError(f"unknown method {method!r} (compositional, baseline, reuse, recycle)")
+
+
+REST_HEIGHT = {"lift": 0.030, "stack": 0.030, "can": 0.060}
+"""The grasp point's height above the table column with the object at rest, at every placement
+(``TaskEnv`` after a reset: the cube's centre, the can's; a simulator test keeps these)."""
+
+
+def at_rest_of(lift: TaskSamples, task: str) -> TaskSamples:
+    """Lift's samples re-based to ``task``'s object at rest: the table column lowered by
+    ``REST_HEIGHT[task] - REST_HEIGHT["lift"]`` (Can: 0.03), so that the cube at rest is the can
+    at rest on the lift's object-height axis, the only feature that reads the column.  Without it
+    the can at rest lies in the cells where the block's samples hold a cube lifted 3 cm, and
+    Can reuse's frozen lift had no sample in the cells its lifts began in (docs, round 40)."""
+    dz = REST_HEIGHT[task] - REST_HEIGHT["lift"]
+    if dz == 0.0:
+        return lift
+    F, F2 = lift.F.copy(), lift.F2.copy()
+    F[:, 8] -= dz
+    F2[:, 8] -= dz
+    return replace(lift, F=F, F2=F2)
 
 
 def reaches_raised(task: str, lift: TaskSamples, spec: TaskSpec) -> None:

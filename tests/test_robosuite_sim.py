@@ -288,3 +288,20 @@ def test_lift_raised_to_cans_height_succeeds_there_only():
     finally:
         for e in envs:
             e.close()
+
+
+def test_rest_heights_of_reuse():
+    """``study.REST_HEIGHT``: the grasp point above the table column at rest, at every placement
+    (Can reuse re-bases the cube's samples by the difference, ``study.at_rest_of``)."""
+    from robosuite_bridge.study import REST_HEIGHT
+    from robosuite_bridge.tasks import TaskEnv
+
+    for task, h in REST_HEIGHT.items():
+        env = TaskEnv(task, 0)
+        try:
+            for j in range(3):
+                env.reset([7, j])
+                F = env.feature_vector()
+                assert F[5] - F[8] == pytest.approx(h, abs=0.002), (task, j)
+        finally:
+            env.close()

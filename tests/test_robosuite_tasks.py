@@ -2038,7 +2038,18 @@ def test_reuse_needs_lift_samples_that_reach_the_tasks_raised(stack_data):
     last = np.flatnonzero(low.phase == 1)[-1]
     F2[last, 5] = F2[last, 8] + 0.21  # one lift sample ends above Can's raised
     high = replace(low, F2=F2)
-    assert study.sources_for("reuse", "can", high) == ({0: high, 1: high}, (0, 1))
+    src, frozen = study.sources_for("reuse", "can", high)
+    assert frozen == (0, 1) and src[0] is src[1]
+    # re-based to the can at rest (0.06 above its floor, the cube 0.03): only the table column moves
+    np.testing.assert_array_equal(src[1].F[:, 8], high.F[:, 8] - 0.03)
+    np.testing.assert_array_equal(np.delete(src[1].F2, 8, axis=1), np.delete(high.F2, 8, axis=1))
+    rebased = phases_for("can")[1].cells(src[1].F[high.phase == 1])
+    assert not np.array_equal(rebased, phases_for("can")[1].cells(high.F[high.phase == 1]))
+    F2[last, 5] = F2[last, 8] + 0.18  # 0.21 above the re-based column: raised, refused without it
+    assert study.sources_for("reuse", "can", replace(low, F2=F2))[1] == (0, 1)
+    F2[last, 5] = F2[last, 8] + 0.16
+    with pytest.raises(ConfigurationError, match="highest rise 0.190 m"):
+        study.sources_for("reuse", "can", replace(low, F2=F2))
     ap = __import__("argparse").ArgumentParser()
     study.add_phase_options(ap)
     over = study.phase_overrides(ap.parse_args(["--raise-height", "0.2"]))
