@@ -693,7 +693,11 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
     """Two arms' ``final_episodes`` paired by (task, method, seed): per pair each arm's wins of
     its episodes, B's wins less A's and each arm's failures by kind; then the pooled row
     ``key None`` with the two-sided Fisher exact p of the two arms' pooled counts.  The arms
-    must hold the same keys with the same episode counts (the same placements)."""
+    must hold the same keys with the same episode counts (the same placements).  Two arms of
+    different methods (e.g. compositional against reuse), one method per task in each, pair by
+    (task, seed), keyed ``(task, "A's method vs B's", seed)``."""
+    if set(a) != set(b) and (across := _across_methods(a, b)) is not None:
+        a, b = across
     if set(a) != set(b):
         raise ConfigurationError(f"unpaired runs: only in A {sorted(set(a) - set(b))}, only in B {sorted(set(b) - set(a))}")
     rows = []
@@ -709,6 +713,22 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
             row["p"] = float(stats.fisher_exact([[wa, n - wa], [wb, n - wb]]).pvalue)
         rows.append(row)
     return rows
+
+
+def _across_methods(a: dict[tuple, Counter], b: dict[tuple, Counter]):
+    """``paired``'s arms re-keyed by (task, "method vs method", seed), or None unless each arm
+    has one method per task and both hold the same (task, seed) pairs."""
+    def methods(x):
+        m: dict = {}
+        for t, meth, _ in x:
+            m.setdefault(t, set()).add(meth)
+        return m
+    ma, mb = methods(a), methods(b)
+    if ma.keys() != mb.keys() or any(len(v) != 1 for v in (*ma.values(), *mb.values())) or \
+            {(t, s) for t, _, s in a} != {(t, s) for t, _, s in b}:
+        return None
+    name = {t: f"{next(iter(ma[t]))} vs {next(iter(mb[t]))}" for t in ma}
+    return tuple({(t, name[t], s): c for (t, _, s), c in x.items()} for x in (a, b))
 
 
 def paired_markdown(rows: list[dict]) -> str:
@@ -882,7 +902,8 @@ def main(argv=None) -> int:
                          "task/method pairs OUT has no run of")
     ap.add_argument("--paired", nargs=2, default=None, metavar=("A", "B"),
                     help="run nothing: print two arms' final-model episodes paired by task, method and seed; each arm "
-                         "a comma-separated list of CSV globs (heldout*.csv: every row; a curve.csv: its last checkpoint)")
+                         "a comma-separated list of CSV globs (heldout*.csv: every row; a curve.csv: its last checkpoint); arms of "
+                         "one method each may differ in method (compositional against reuse: paired by task and seed)")
     a = ap.parse_args(argv)
     if a.paired:
         flag = {x.dest: x.option_strings[0] for x in ap._actions}

@@ -805,11 +805,11 @@ def test_success_interval_is_the_exact_binomial_one_and_p_below_is_fishers_tail(
     assert got["p_below"] < 0.05 and got["met"] is False
 
 
-def _curve_csv(path, rows):
+def _curve_csv(path, rows, method="compositional"):
     from robosuite_bridge import study
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    study._write(path, [{"task": "can", "method": "compositional", "seed": s, "train_steps": t, "eval_episodes": n,
+    study._write(path, [{"task": "can", "method": method, "seed": s, "train_steps": t, "eval_episodes": n,
                          "outcomes": o} for s, t, n, o in rows])
     return str(path)
 
@@ -843,6 +843,17 @@ def test_paired_finals_refuse_unpaired_or_unequal_arms(tmp_path):
         study.paired(one, study.final_episodes([_curve_csv(tmp_path / "b/curve.csv", [(2, 9000, 10, "success=10")])]))
     with pytest.raises(ConfigurationError, match="10 episodes in A, 20 in B"):
         study.paired(one, study.final_episodes([_curve_csv(tmp_path / "c/curve.csv", [(1, 9000, 20, "success=20")])]))
+    # two methods, one per arm, pair by seed (compositional against reuse); a second method in an arm does not
+    reuse = study.final_episodes([_curve_csv(tmp_path / "r/curve.csv", [(1, 9000, 10, "lift_horizon=6;success=4")],
+                                             method="reuse")])
+    rows = study.paired(one, reuse)
+    assert rows[0]["key"] == ("can", "compositional vs reuse", 1) and rows[0]["b_minus_a"] == -6
+    assert rows[0]["b_failures"] == {"lift_horizon": 6}
+    with pytest.raises(ConfigurationError, match="only in A"):
+        study.paired(one | {("can", "recycle", 1): one[("can", "compositional", 1)]}, reuse)
+    with pytest.raises(ConfigurationError, match=r"only in B \[\('can', 'reuse', 2\)\]"):
+        study.paired(one, study.final_episodes([_curve_csv(tmp_path / "s/curve.csv", [(2, 9000, 10, "success=10")],
+                                                           method="reuse")]))
     with pytest.raises(ConfigurationError, match="add up to 9, not its 10"):
         study.final_episodes([_curve_csv(tmp_path / "d/curve.csv", [(1, 9000, 10, "success=9")])])
     with pytest.raises(ConfigurationError, match="'success9' is not KIND=COUNT"):
