@@ -51,6 +51,7 @@ nav:
       - Round 37: rounds/round_37.md
       - Round 38: rounds/round_38.md
       - Round 39: rounds/round_39.md
+      - Round 40: rounds/round_40.md
   - API reference: api.md
 plugins:
   - search
