@@ -170,6 +170,8 @@ PHASE_OPTIONS = (
      "phases by the exploit policy, exploring only the can's own phases (fix 37; default off)"),
     ("--recycle-reach", "recycle_reach", on_off, "on|off", "recycle's reach refined with the block's samples "
      "too (default on); off: the lift alone recycled, reach from the can's own samples (fix 38)"),
+    ("--recycle-at-rest", "recycle_at_rest", on_off, "on|off", "recycle's block samples re-based to the can at "
+     "rest, as reuse's (default off)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -215,6 +217,8 @@ def sources_for(method: str, task: str, lift: TaskSamples | None, spec: TaskSpec
             raise ConfigurationError(f"recycle is defined for can (the block's reach and lift refined with can samples), not {task!r}")
         spec = spec or TASKS[task]
         mode = "order" if spec.recycle_order else "refine"
+        if spec.recycle_at_rest:
+            lift = at_rest_of(lift, task)
         return {i: (mode, lift) for i in ((0, 1) if spec.recycle_reach else (1,))}, ()
     raise ConfigurationError(f"unknown method {method!r} (compositional, baseline, reuse, recycle)")
 
@@ -229,7 +233,8 @@ def at_rest_of(lift: TaskSamples, task: str) -> TaskSamples:
     ``REST_HEIGHT[task] - REST_HEIGHT["lift"]`` (Can: 0.03), so that the cube at rest is the can
     at rest on the lift's object-height axis, the only feature that reads the column.  Without it
     the can at rest lies in the cells where the block's samples hold a cube lifted 3 cm, and
-    Can reuse's frozen lift had no sample in the cells its lifts began in (docs, round 40)."""
+    Can reuse's frozen lift had no sample in the cells its lifts began in (docs, round 40).
+    Reuse always; recycle with ``TaskSpec.recycle_at_rest``."""
     dz = REST_HEIGHT[task] - REST_HEIGHT["lift"]
     if dz == 0.0:
         return lift
@@ -513,6 +518,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["fingers" + "-".join(f"{e:g}" for e in spec.lift_fingers)] if spec.lift_fingers != d.lift_fingers else []) + \
         (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
         (["recyclereach" + ("on" if spec.recycle_reach else "off")] if spec.recycle_reach != d.recycle_reach else []) + \
+        (["atrest" + ("on" if spec.recycle_at_rest else "off")] if spec.recycle_at_rest != d.recycle_at_rest else []) + \
         (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
         (["py" + "-".join(f"{e:g}" for e in spec.place_y)] if spec.place_y != d.place_y else []) + \
         (["pby" + "-".join(f"{p}{c:g}" for p, c in spec.eval_pessimism_by)]

@@ -163,6 +163,11 @@ class TaskSpec:
     learned on the block is refined with can samples"), and reach is estimated from the
     can's own samples alone, as compositional's (fix 38, not kept: behind the default at
     10k-20k on both draws; docs, round 27)."""
+    recycle_at_rest: bool = False
+    """Recycle only: the block's samples re-based to the can at rest (``study.at_rest_of``, as Can
+    reuse's always are): the table column lowered by the rest heights' difference (Can: 0.03), so
+    that the cube at rest lies in the can-at-rest cells of the lift.  False: as measured, the
+    block's cube lifted 3 cm lies there (docs, round 41)."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.

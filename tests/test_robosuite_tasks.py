@@ -408,6 +408,34 @@ def test_recycle_exploit_runs_the_recycled_phases_by_the_exploit_policy(tmp_path
     assert study.phase_overrides(ap.parse_args(["--recycle-exploit", "on"])) == {"recycle_exploit": True}
 
 
+def test_recycle_at_rest_rebases_the_blocks_samples_as_reuse_does(stack_data):
+    """``TaskSpec.recycle_at_rest``: recycle's block samples re-based to the can at rest
+    (``study.at_rest_of``: the table column 0.03 lower, nothing else); off, the default, they
+    are the block's own, and the can's lift model built from them differs."""
+    from robosuite_bridge import study
+
+    can = TASKS["can"]
+    assert can.recycle_at_rest is False
+    src, frozen = study.sources_for("recycle", "can", stack_data, can)
+    assert frozen == () and all(m == "refine" and s is stack_data for m, s in src.values())
+    on = replace(can, recycle_at_rest=True)
+    src, frozen = study.sources_for("recycle", "can", stack_data, on)
+    assert frozen == () and sorted(src) == [0, 1] and src[0][1] is src[1][1]
+    moved = src[1][1]
+    np.testing.assert_array_equal(moved.F[:, 8], stack_data.F[:, 8] - 0.03)
+    np.testing.assert_array_equal(moved.F2[:, 8], stack_data.F2[:, 8] - 0.03)
+    np.testing.assert_array_equal(np.delete(moved.F, 8, axis=1), np.delete(stack_data.F, 8, axis=1))
+    lift = phases_for("can")[1]
+    at = stack_data.phase == 1
+    assert not np.array_equal(lift.cells(moved.F[at]), lift.cells(stack_data.F[at]))
+    assert np.array_equal(phases_for("can")[0].cells(moved.F), phases_for("can")[0].cells(stack_data.F))
+    assert study.heldout_name("can", on) == "heldout_atreston.csv"
+    import argparse
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--recycle-at-rest", "on"])) == {"recycle_at_rest": True}
+
+
 def test_recycle_reach_off_recycles_the_lift_alone(stack_data):
     """Fix 38 (``TaskSpec.recycle_reach`` False): only the lift is refined with the block's
     samples; reach's model is the task's own, as compositional's."""
