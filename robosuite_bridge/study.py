@@ -16,7 +16,9 @@ Methods (see docs/robosuite_study.md):
 
 Resumable: every episode is written atomically to ``OUT/<task>/<method>/seed_K/episodes/``
 as it ends, every checkpoint to ``curve.csv``; running the same command again continues
-from there (``resume``), and a larger ``--steps`` extends a finished run.
+from there (``resume``), and a larger ``--steps`` extends a finished run.  ``seed_K/spec.json``
+records the ``TaskSpec`` a run was trained with: extending it with other settings is refused,
+and a held-out evaluation with others says so (evaluation only).
 
 Rows: ``task, method, seed, train_steps, sampled_steps, episodes, success_rate, eval_episodes,
 eval_steps, fallback_steps, outcomes, wall_s``; one CSV for all, one PNG per task.
@@ -31,7 +33,7 @@ import json
 import sys
 import time
 from collections import Counter
-from dataclasses import replace
+from dataclasses import MISSING, asdict, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -258,6 +260,31 @@ def reaches_raised(task: str, lift: TaskSamples, spec: TaskSpec) -> None:
             f"has no path to it: give Lift samples of a run with --raise-height {spec.raise_height:g}")
 
 
+SPEC_FILE = "spec.json"
+"""A run directory's record of the ``TaskSpec`` it was trained with (since round 41)."""
+
+
+def spec_record(spec: TaskSpec) -> dict:
+    """``spec`` as the JSON object ``SPEC_FILE`` holds (tuples as lists)."""
+    return json.loads(json.dumps(asdict(spec)))
+
+
+def spec_changes(root, spec: TaskSpec) -> dict[str, tuple]:
+    """``{field: (recorded, given)}`` for each ``TaskSpec`` field on which ``spec`` differs from
+    what run ``root`` recorded in ``SPEC_FILE``; a field the record lacks (added later) counts
+    as its default.  ``{}`` when they agree, or for a run made before the record existed."""
+    path = Path(root) / SPEC_FILE
+    if not path.exists():
+        return {}
+    old, new = json.loads(path.read_text()), spec_record(spec)
+    defaults = spec_record(replace(spec, **{f.name: f.default for f in fields(spec) if f.default is not MISSING}))
+    return {k: (old.get(k, defaults.get(k)), v) for k, v in new.items() if old.get(k, defaults.get(k)) != v}
+
+
+def changes_text(changes: dict[str, tuple]) -> str:
+    return ", ".join(f"{k} {a!r} there, {b!r} here" for k, (a, b) in changes.items())
+
+
 def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: int, eval_episodes: int,
         gamma: float = 0.95, epsilon: float = 0.1, lift: TaskSamples | None = None, report=True,
         log=print, env=None, exploit_every: int = 2, spec: TaskSpec | None = None) -> list[dict]:
@@ -278,8 +305,13 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                                  "--heldout); give the run's own directory as --out, or copy it with cp -rL")
     own_env = env is None
     env = env or TaskEnv(task, seed, spec)
+    if changes := spec_changes(root, spec):
+        raise ConfigurationError(f"{root} was trained with other settings ({changes_text(changes)}): extending it "
+                                 "would mix them; give its options again, or another --out")
     (root / "episodes").mkdir(parents=True, exist_ok=True)
     eps, rows = resume(root)
+    if not eps and not (root / SPEC_FILE).exists():
+        atomic_write_bytes(root / SPEC_FILE, json.dumps(spec_record(spec), indent=1, sort_keys=True).encode())
 
     def new_steps(ep):  # the steps whose samples build models (not those of frozen, reused phases)
         return len(ep) if method == "baseline" else int(np.sum(~np.isin(ep.phase, frozen)))
@@ -486,6 +518,9 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         if upto is None and not path.exists():
             raise FileNotFoundError(f"{path}: no finished run of {task} seed {seed}")
         data = TaskSamples.load(path) if upto is None else first_steps(path.parent, upto)  # a killed run's too
+        if changes := spec_changes(path.parent, spec):
+            log(f"[{task}/{method}/heldout/seed {seed}] evaluation only, with settings other than the run's "
+                f"({changes_text(changes)})")
         sources, _ = sources_for(method, task, None if lift_for is None else lift_for(seed), spec)
         env = env_for(task, seed)
         try:

@@ -573,6 +573,41 @@ def test_study_resumes_a_killed_run_to_the_same_result(tmp_path):
     assert len(list((root / "episodes").glob("ep_*.npz"))) == n_files
 
 
+def test_a_run_records_its_settings_and_refuses_to_be_extended_with_others(tmp_path):
+    """``seed_K/spec.json`` (``study.SPEC_FILE``): the ``TaskSpec`` a run was trained with.  A run
+    asked to go on with other settings names them and samples nothing; a run made before the
+    record existed resumes as before; a held-out evaluation with other settings says so."""
+    import json
+
+    from robosuite_bridge import study
+
+    quiet = dict(env=FakeStack(), log=lambda *_: None)
+    study.run("stack", "compositional", 0, 200, tmp_path, 100, 1, **quiet)
+    root = tmp_path / "stack" / "compositional" / "seed_0"
+    assert json.loads((root / "spec.json").read_text()) == study.spec_record(TASKS["stack"])
+    assert study.spec_changes(root, TASKS["stack"]) == {}
+    n = len(list((root / "episodes").glob("ep_*.npz")))
+    other = replace(TASKS["stack"], reach_top=0.02, eval_stay=3)
+    assert study.spec_changes(root, other) == {"eval_stay": (0, 3), "reach_top": (0.01, 0.02)}
+    with pytest.raises(ConfigurationError, match=r"trained with other settings \(eval_stay 0 there, 3 here, "
+                                                 r"reach_top 0.01 there, 0.02 here\)"):
+        study.run("stack", "compositional", 0, 400, tmp_path, 100, 1, spec=other, **quiet)
+    assert len(list((root / "episodes").glob("ep_*.npz"))) == n
+    rec = json.loads((root / "spec.json").read_text())
+    del rec["recycle_at_rest"]  # a field added after the run was recorded: its default
+    (root / "spec.json").write_text(json.dumps(rec))
+    assert study.spec_changes(root, TASKS["stack"]) == {}
+    assert study.spec_changes(root, replace(TASKS["stack"], recycle_at_rest=True)) == {"recycle_at_rest": (False, True)}
+    (root / "spec.json").unlink()  # a run made before round 41: resumed, and not given a record it may not match
+    study.run("stack", "compositional", 0, 300, tmp_path, 100, 1, **quiet)
+    assert len(list((root / "episodes").glob("ep_*.npz"))) > n and not (root / "spec.json").exists()
+    (root / "spec.json").write_text(json.dumps(study.spec_record(TASKS["stack"])))
+    logs = []
+    study.heldout(tmp_path, "stack", [0], 1, spec=replace(TASKS["stack"], eval_stay=3), log=logs.append,
+                  env_for=lambda t, s: FakeStack())
+    assert any("evaluation only, with settings other than the run's (eval_stay 0 there, 3 here)" in m for m in logs)
+
+
 def test_study_refuses_to_train_through_a_link_into_another_run(tmp_path):
     from robosuite_bridge import study
 
