@@ -52,6 +52,8 @@ nav:
       - Round 38: rounds/round_38.md
       - Round 39: rounds/round_39.md
       - Round 40: rounds/round_40.md
+      - Round 41: rounds/round_41.md
+      - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
   - search
