@@ -281,6 +281,12 @@ class LiftDiscretizer:
     depends on the fingers' motion over the last step, with the exact command too, and from the
     can at rest with the command closed ``up1/close`` raised it 0.83 of the time with the fingers
     still and 0.50 while they closed (docs/robosuite_study.md, round 34)."""
+    xy_offset_edges: tuple[float, ...] = ()
+    """Optional last axis: the hand-object xy distance (m).  () : none.  The lift holds x, y at
+    its start, so a can pushed or tipped by the fingers slides off the hand unseen until the
+    3 cm abort (``LiftPhase.xy_abort``): in round 39's Can samples (seeds 33-34, both arms) 51
+    of the 54 lifts that aborted had a step 1.5-3 cm off first, and 51 of the 239 lifts with
+    such a step aborted, against 3 of the other 1,412 (docs, round 41)."""
     close_in_place: float | None = None
     """A close action's z move is sent as 0 while the gripper's accumulated command is below
     this (an edge of ``edges_cmd``, so the rule is a function of the cell and the action): the
@@ -299,6 +305,8 @@ class LiftDiscretizer:
                                      f"{self.edges_cmd} (with use_grip_cmd), so that the rule is a function of the cell")
         if list(self.finger_rate_edges) != sorted(set(self.finger_rate_edges)):
             raise ConfigurationError(f"finger_rate_edges must be increasing edges (m/s), got {self.finger_rate_edges!r}")
+        if list(self.xy_offset_edges) != sorted(set(self.xy_offset_edges)) or any(e <= 0 for e in self.xy_offset_edges):
+            raise ConfigurationError(f"xy_offset_edges must be increasing positive edges (m), got {self.xy_offset_edges!r}")
         if not 0.0 <= self.close_hold_gain <= 10.0 or (self.close_hold_gain > 0 and self.close_in_place is None):
             raise ConfigurationError(f"close_hold_gain {self.close_hold_gain!r} must lie in [0, 10] and, above 0, "
                                      "needs close_in_place (it servoes the in-place close's height)")
@@ -316,6 +324,9 @@ class LiftDiscretizer:
         if self.finger_rate_edges:
             e.append(self.finger_rate_edges)
             names.append("finger rate")
+        if self.xy_offset_edges:
+            e.append(self.xy_offset_edges)
+            names.append("xy offset")
         return Grid(tuple(e), tuple(names))
 
     @property
@@ -366,6 +377,8 @@ class LiftDiscretizer:
             cols.append(hand_speed(F, 2, "xy_speed_edges"))
         if self.finger_rate_edges:
             cols.append(finger_rate(F))
+        if self.xy_offset_edges:
+            cols.append(np.linalg.norm(F[:, HAND][:, :2] - F[:, CUBE][:, :2], axis=1))
         return np.stack(cols, axis=1)
 
     def cells(self, F) -> np.ndarray:
@@ -397,9 +410,10 @@ class LiftDiscretizer:
 
     def interface_cell(self, cube_half: float = 0.021, width_open: float = 0.08) -> int:
         """The lift cell of every ``reached`` state: cube resting on the table, hand at the
-        cube's height (|d_z| < 1 cm), gripper fully open, command -1 (hand at rest)."""
+        cube's height (|d_z| < 1 cm), gripper fully open, command -1 (hand at rest, fingers
+        still, over the object's centre)."""
         x = [cube_half, 0.0, width_open] + ([-1.0] if self.use_grip_cmd else [])
-        x += [0.0] if self.xy_speed_edges else []
+        x += [0.0] * (bool(self.xy_speed_edges) + bool(self.finger_rate_edges) + bool(self.xy_offset_edges))
         return int(self.grid.cells(np.asarray([x]))[0])
 
 

@@ -164,6 +164,8 @@ PHASE_OPTIONS = (
      "began with GAIN (Can's default 2; 0: z 0 sent)"),
     ("--lift-fingers", "lift_fingers", bin_edges, "E1,E2", "the lift's fingers' width-rate edges (m/s, < 0 "
      "closing; a leading minus needs --lift-fingers=-0.01,...): their motion as a lift axis (default none)"),
+    ("--lift-offset", "lift_offset", bin_edges, "E1,E2", "the lift's hand-object xy-distance edges (m): a can "
+     "pushed off the fingers as a lift axis (default none)"),
     ("--lift-close-cap", "lift_close_cap", on_off, "on|off", "the held height at most the hand's at the "
      "lift's start (fix 34; default off)"),
     ("--recycle-order", "recycle_order", on_off, "on|off", "recycle's explorer on the can's own samples, its "
@@ -551,6 +553,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
         (["closecap" + ("on" if spec.lift_close_cap else "off")] if spec.lift_close_cap != d.lift_close_cap else []) + \
         (["fingers" + "-".join(f"{e:g}" for e in spec.lift_fingers)] if spec.lift_fingers != d.lift_fingers else []) + \
+        (["offset" + "-".join(f"{e:g}" for e in spec.lift_offset)] if spec.lift_offset != d.lift_offset else []) + \
         (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
         (["recyclereach" + ("on" if spec.recycle_reach else "off")] if spec.recycle_reach != d.recycle_reach else []) + \
         (["atrest" + ("on" if spec.recycle_at_rest else "off")] if spec.recycle_at_rest != d.recycle_at_rest else []) + \

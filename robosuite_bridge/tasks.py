@@ -140,6 +140,9 @@ class TaskSpec:
     lift_fingers: tuple[float, ...] = ()
     """The lift's width-rate edges (m/s; ``LiftDiscretizer.finger_rate_edges``): the fingers'
     motion as the lift's last axis.  () : none (docs, round 34)."""
+    lift_offset: tuple[float, ...] = ()
+    """The lift's hand-object xy-distance edges (m; ``LiftDiscretizer.xy_offset_edges``): a can
+    pushed off the fingers as the lift's last axis.  () : none (docs, round 41)."""
     lift_close_cap: bool = False
     """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
     at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
@@ -215,9 +218,9 @@ class TaskSpec:
                                      f"phase, got {self.transport_horizon!r} (phases {list(self.phases)})")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
-        if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap or self.lift_fingers:
+        if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap or self.lift_fingers or self.lift_offset:
             d = LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold,  # validates them
-                                finger_rate_edges=self.lift_fingers)
+                                finger_rate_edges=self.lift_fingers, xy_offset_edges=self.lift_offset)
             if self.lift_close_cap:  # no spec of TASKS sets it: LiftPhase, defined below, exists by then
                 LiftPhase(d=d, close_cap=True)
         if self.turn_handle > 0 and not self.servo_yaw:
@@ -733,7 +736,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   xy_speed_edges=(0.06,) if spec.name == "can" else (),
                                                   close_in_place=spec.lift_close,
                                                   close_hold_gain=spec.lift_close_hold,
-                                                  finger_rate_edges=spec.lift_fingers),
+                                                  finger_rate_edges=spec.lift_fingers,
+                                                  xy_offset_edges=spec.lift_offset),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
                                  close_cap=spec.lift_close_cap,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per

@@ -2032,6 +2032,44 @@ def test_lift_fingers_add_the_width_rate_as_the_lifts_last_axis_and_old_samples_
     L0.cells(old)  # without the axis the column is never read
 
 
+def test_lift_offset_adds_the_hand_object_xy_distance_as_the_lifts_last_axis():
+    """``TaskSpec.lift_offset``: the lift's cells get a last axis, the hand-object xy distance,
+    refining the default cells; every reached state (|dx|, |dy| < 1 cm) is in its first bin and
+    the interface cell is the lift's; every other phase stays; the held-out file and the
+    option name it; bad edges are clear errors."""
+    import argparse
+
+    from robosuite_bridge import study
+    from robosuite_bridge.discretize import LiftDiscretizer
+
+    can = TASKS["can"]
+    spec = replace(can, lift_offset=(0.015,))
+    off, default = phases_for(spec), phases_for(can)
+    L, L0 = off[1], default[1]
+    assert L.d.grid.names[-1] == "xy offset" and L.n_cells == 2 * L0.n_cells
+    assert off[:1] + off[2:] == default[:1] + default[2:] and replace(L.d, xy_offset_edges=()) == L0.d
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.03, 0.03, (300, 2))
+    F = np.array([fv([0.1 + dx, 0.2 + dy, TABLE + z], [0.1, 0.2, TABLE + 0.06], w, c)
+                  for (dx, dy), z, w, c in zip(xy, rng.uniform(0.05, 0.2, 300), rng.uniform(0, 0.08, 300),
+                                               rng.choice(np.linspace(-1, 1, 11), 300))])
+    c, c0 = L.cells(F), L0.cells(F)
+    np.testing.assert_array_equal(c // 2, c0)  # the last axis refines the default cells
+    np.testing.assert_array_equal(c % 2, np.hypot(xy[:, 0], xy[:, 1]) >= 0.015)
+    reached = np.abs(xy).max(axis=1) < 0.01
+    assert reached.sum() > 20 and np.all(c[reached] % 2 == 0)
+    assert L.d.interface_cell() // 2 == L0.d.interface_cell() and L.d.interface_cell() % 2 == 0
+    assert study.heldout_name("can", spec) == "heldout_offset0.015.csv"
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--lift-offset", "0.015"])) == {"lift_offset": (0.015,)}
+    for bad in ((0.02, 0.01), (0.0,), (-0.01,)):
+        with pytest.raises(ConfigurationError, match="xy_offset_edges"):
+            LiftDiscretizer(xy_offset_edges=bad)
+    with pytest.raises(ConfigurationError, match="xy_offset_edges"):
+        replace(can, lift_offset=(0.01, 0.01))
+
+
 def test_samples_saved_before_the_width_rate_column_load_with_it_nan(tmp_path):
     """``TaskSamples.load``: a file of 15 feature columns (every run before round 34) loads with
     column ``W_RATE`` NaN and every other array unchanged; a 16-column file is read as saved."""
