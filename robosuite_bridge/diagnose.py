@@ -268,7 +268,9 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     rose over the phase (``rise``: its height after the last step less at the first); and whether the
     phase ended by losing the object (``LiftPhase.lost`` after its last step) within its
     first ``early`` steps (``lost``); whether it ran its whole ``LiftPhase.horizon`` without
-    raising the object (``horizon``: ``run_task_episode``'s ``lift_horizon``)."""
+    raising the object (``horizon``: ``run_task_episode``'s ``lift_horizon``); ``pushed``: the
+    largest hand-object xy distance after any of its steps but the one that lost the object
+    (0 for a phase lost at its first step), the warning a pushed can gives (docs, round 41)."""
     k = next((i for i, p in enumerate(phases) if isinstance(p, LiftPhase)), None)
     if k is None:
         raise ConfigurationError(f"lift starts need a lift phase, not {[p.name for p in phases]}")
@@ -277,9 +279,14 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     start, end = idx[first], idx[first + n - 1]
     off = data.F[start][:, HAND] - data.F[start][:, OBJ]
     P = phases[k]
+    lost = P.lost(data.F2[end])
+    after = data.F2[idx]
+    dist = np.linalg.norm(after[:, HAND][:, :2] - after[:, OBJ][:, :2], axis=1)
+    dist[(first + n - 1)[lost]] = 0.0  # the step that lost it is the abort, not its warning
     return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dx": off[:, 0], "dy": off[:, 1], "dz": off[:, 2],
             "rise": data.F2[end][:, OBJ][:, 2] - data.F[start][:, OBJ][:, 2],
-            "lost": P.lost(data.F2[end]) & (n <= early), "horizon": (n >= P.horizon) & ~P.goal(data.F2[end])}
+            "pushed": np.maximum.reduceat(dist, first) if len(first) else np.zeros(0),
+            "lost": lost & (n <= early), "horizon": (n >= P.horizon) & ~P.goal(data.F2[end])}
 
 
 LIFT_OUTCOMES = ("lost", "horizon")

@@ -1164,6 +1164,30 @@ def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
     assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
 
 
+def test_lift_starts_give_how_far_the_object_was_pushed_before_it_was_lost():
+    """``lift_starts``' ``pushed``: the largest hand-object xy distance after a lift step, the
+    step that lost the object left out; ``lift --rows pushed=0.015`` bins the lifts by it."""
+    from robosuite_bridge.diagnose import lift_starts, lift_table
+
+    phases = phases_for("can")
+    o = np.array([0.1, 0.2, TABLE + 0.06])
+
+    def row(ep, off_after):
+        return ep, fv(o, o), fv(o + (off_after, 0.0, 0.0), o)
+
+    rows = [row(0, 0.005), row(0, 0.02), row(0, 0.04),  # pushed 2 cm, then lost
+            row(1, 0.05),  # lost at its first step: no warning
+            row(2, 0.012), row(2, 0.025), row(2, 0.0),  # pushed 2.5 cm, and kept
+            row(3, 0.0), row(3, 0.035)]  # lost from the centre in one step
+    d = TaskSamples(np.array([r[1] for r in rows]), np.array([r[2] for r in rows]), np.ones(len(rows), np.int8),
+                    np.zeros(len(rows), np.int16), np.zeros(len(rows), bool), np.array([r[0] for r in rows], np.int64))
+    st = lift_starts(d, phases, early=1000)
+    np.testing.assert_allclose(st["pushed"], [0.02, 0.0, 0.025, 0.0])
+    assert st["lost"].tolist() == [True, True, False, True]
+    table = lift_table(st, ("pushed", (0.015,)), ("dz", ()))
+    assert [(t["pushed"], t["n"], t["lost"]) for t in table] == [((-np.inf, 0.015), 2, 1.0), ((0.015, np.inf), 2, 0.5)]
+
+
 def test_lift_starts_count_the_lifts_that_lose_the_object_early_or_run_out_their_horizon():
     from robosuite_bridge.diagnose import lift_starts, lift_table
 
