@@ -10,7 +10,7 @@ import numpy as np
 
 from catmdp.errors import ConfigurationError
 
-from .discretize import CMD, HAND, W, hand_speed
+from .discretize import CMD, HAND, W, hand_object_xy, hand_speed
 from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser, is_exploit
 from .tasks import (
@@ -280,8 +280,7 @@ def lift_starts(data: TaskSamples, phases, early: int = 6) -> dict:
     off = data.F[start][:, HAND] - data.F[start][:, OBJ]
     P = phases[k]
     lost = P.lost(data.F2[end])
-    after = data.F2[idx]
-    dist = np.linalg.norm(after[:, HAND][:, :2] - after[:, OBJ][:, :2], axis=1)
+    dist = hand_object_xy(data.F2[idx])
     dist[(first + n - 1)[lost]] = 0.0  # the step that lost it is the abort, not its warning
     return {"speed": hand_speed(data.F[start], 2, "lift starts"), "dx": off[:, 0], "dy": off[:, 1], "dz": off[:, 2],
             "rise": data.F2[end][:, OBJ][:, 2] - data.F[start][:, OBJ][:, 2],

@@ -57,6 +57,13 @@ def hand_speed(F, dims: int, option: str) -> np.ndarray:
     return np.linalg.norm(F[:, VEL][:, :dims], axis=1)
 
 
+def hand_object_xy(F) -> np.ndarray:
+    """The hand-object xy distance (m) of each feature row: the lift's abort (``LiftPhase.lost``)
+    and its optional axis (``LiftDiscretizer.xy_offset_edges``)."""
+    F = np.atleast_2d(F)
+    return np.linalg.norm(F[:, HAND][:, :2] - F[:, CUBE][:, :2], axis=1)
+
+
 def finger_rate(F) -> np.ndarray:
     """Column ``W_RATE`` of each feature row; rows without it (samples saved before the column
     existed: NaN) are a clear error naming the first such row."""
@@ -378,7 +385,7 @@ class LiftDiscretizer:
         if self.finger_rate_edges:
             cols.append(finger_rate(F))
         if self.xy_offset_edges:
-            cols.append(np.linalg.norm(F[:, HAND][:, :2] - F[:, CUBE][:, :2], axis=1))
+            cols.append(hand_object_xy(F))
         return np.stack(cols, axis=1)
 
     def cells(self, F) -> np.ndarray:

@@ -44,6 +44,7 @@ from .discretize import (
     LiftDiscretizer,
     ReachDiscretizer,
     W,
+    hand_object_xy,
     hand_speed,
     reach_edges_z,
 )
@@ -420,8 +421,7 @@ class LiftPhase(_Phase):
 
     def lost(self, F) -> np.ndarray:
         """Per feature row: the hand more than ``xy_abort`` from the object in xy (the abort)."""
-        F = np.atleast_2d(F)
-        return np.linalg.norm(F[:, 0:2] - F[:, 3:5], axis=1) > self.xy_abort
+        return hand_object_xy(F) > self.xy_abort
 
     def abort(self, F, ctx):
         return bool(self.lost(F)[0])
