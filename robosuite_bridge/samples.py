@@ -165,12 +165,16 @@ class Pessimism:
     pair (a self-loop with reward 0, the potential-difference reward of no motion): a pair
     seen n times moves as observed with weight n / (n + stay) only, so a rare lucky
     transition is not trusted.  ``stay_phases``: the phases (by name) that get them; None:
-    every phase.  ``reward_by``: (phase name, c) pairs whose c replaces ``reward`` there."""
+    every phase.  ``reward_by``: (phase name, c) pairs whose c replaces ``reward`` there.
+    ``transition_by``: (phase name, c) pairs: the solver trusts each pair's T of those phases
+    only up to an L1 radius c / sqrt(n) (``catmdp.robust``: the worst distribution on the
+    outcomes seen and "no effect"); a phase not named: exact T."""
 
     reward: float = 0.0
     stay: int = 0
     stay_phases: tuple[str, ...] | None = None
     reward_by: tuple[tuple[str, float], ...] = ()
+    transition_by: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not (np.isfinite(self.reward) and self.reward >= 0):
@@ -181,17 +185,23 @@ class Pessimism:
                                              or not all(isinstance(p, str) for p in self.stay_phases)):
             raise ConfigurationError(f"Pessimism.stay_phases must be None or a tuple of phase names, "
                                      f"got {self.stay_phases!r}")
-        for item in self.reward_by:
-            if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)
-                    and isinstance(item[1], (int, float)) and not isinstance(item[1], bool)
-                    and np.isfinite(item[1]) and item[1] >= 0):
-                raise ConfigurationError(f"Pessimism.reward_by takes (phase name, c >= 0) pairs, got {item!r}")
-        if len({p for p, _ in self.reward_by}) < len(self.reward_by):
-            raise ConfigurationError(f"Pessimism.reward_by names a phase twice: {self.reward_by!r}")
+        for key in ("reward_by", "transition_by"):
+            items = getattr(self, key)
+            for item in items:
+                if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)
+                        and isinstance(item[1], (int, float)) and not isinstance(item[1], bool)
+                        and np.isfinite(item[1]) and item[1] >= 0):
+                    raise ConfigurationError(f"Pessimism.{key} takes (phase name, c >= 0) pairs, got {item!r}")
+            if len({p for p, _ in items}) < len(items):
+                raise ConfigurationError(f"Pessimism.{key} names a phase twice: {items!r}")
 
     def reward_for(self, phase: str) -> float:
         """The c of the phase named ``phase``: its ``reward_by`` entry, else ``reward``."""
         return float(dict(self.reward_by).get(phase, self.reward))
+
+    def transition_for(self, phase: str) -> float:
+        """The L1 radius scale c of the phase named ``phase`` (``transition_by``; 0: exact T)."""
+        return float(dict(self.transition_by).get(phase, 0.0))
 
     def stay_for(self, phase: str) -> int:
         """The "no effect" pseudo-samples per pair of the phase named ``phase``."""

@@ -54,6 +54,7 @@ from .tasks import (
     run_mono_episode,
     run_task_episode,
     solve_task,
+    transition_radii,
 )
 
 FIELDS = ("task", "method", "seed", "train_steps", "sampled_steps", "episodes", "success_rate", "eval_episodes",
@@ -156,6 +157,8 @@ PHASE_OPTIONS = (
      "needs --place-y=-0.3,...; default: its xy edges)"),
     ("--pessimism-by", "eval_pessimism_by", phase_values, "PHASE=C", "the evaluation models' c in the phases "
      "named (default: eval_pessimism in every phase)"),
+    ("--pessimism-t", "eval_transition_by", phase_values, "PHASE=C", "the evaluation models' T of the phases "
+     "named trusted up to an L1 radius C / sqrt(n) (robust value iteration; default: none, T exact)"),
     ("--transport-horizon", "transport_horizon", int, "STEPS", "Can: transport's horizon (default 45 since round 34; the runs before it: 30)"),
     ("--lift-brake", "lift_brake", float, "SPEED", "brake a hand arriving at the lift at or above SPEED m/s xy (0: off)"),
     ("--lift-close", "lift_close", close_edge, "CMD", "the lift's close actions hold z while the gripper's "
@@ -416,7 +419,7 @@ def greedy_chooser(phases, data, sources, gamma, fallback, pessimism: Pessimism 
         fallback = PhaseExplorer(data, phases, gamma, 0.0, sources=sources)
     models = build_task_models(data, phases, sources, pessimism=pessimism)
     models.check()
-    pol = solve_task(models, gamma, report=report)
+    pol = solve_task(models, gamma, report=report, radius=transition_radii(models, pessimism))
     nfb = [0]
 
     def choose(i, c):
@@ -561,6 +564,8 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["py" + "-".join(f"{e:g}" for e in spec.place_y)] if spec.place_y != d.place_y else []) + \
         (["pby" + "-".join(f"{p}{c:g}" for p, c in spec.eval_pessimism_by)]
          if spec.eval_pessimism_by != d.eval_pessimism_by else []) + \
+        (["pt" + "-".join(f"{p}{c:g}" for p, c in spec.eval_transition_by)]
+         if spec.eval_transition_by != d.eval_transition_by else []) + \
         ([f"th{spec.transport_horizon}"] if spec.transport_horizon != d.transport_horizon else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

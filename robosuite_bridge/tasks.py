@@ -51,7 +51,7 @@ from .discretize import (
 from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
-           "TaskSamples", "phases_for", "build_task_models", "solve_task", "Monolithic", "TaskEnv",
+           "TaskSamples", "phases_for", "build_task_models", "solve_task", "transition_radii", "Monolithic", "TaskEnv",
            "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo", "handle_turn"]
 
 N_TASK_FEAT = 16
@@ -97,6 +97,11 @@ class TaskSpec:
     (``Pessimism.reward_by``): () : none.  An option (docs, round 37): Can's place pairs that
     exploit episodes sample thousands of times pay c / sqrt(n) ~ 0.02 a step, their
     alternatives ~0.2, ten times the place's best shaping reward a step."""
+    eval_transition_by: tuple[tuple[str, float], ...] = ()
+    """The phases whose evaluation models trust each pair's T only up to an L1 radius c / sqrt(n)
+    (``Pessimism.transition_by``, solved by ``catmdp.robust``): () : none, every T exact.  An
+    option (docs, round 42): the lift's remaining failures include value traps on pairs
+    sampled a few times, which a bound on the reward alone does not remove."""
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
@@ -193,9 +198,10 @@ class TaskSpec:
 
     def __post_init__(self):
         Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases,  # validates them when the spec is made
-                  self.eval_pessimism_by)
+                  self.eval_pessimism_by, self.eval_transition_by)
         for key, named in (("eval_stay_phases", self.eval_stay_phases or ()),
-                           ("eval_pessimism_by", [p for p, _ in self.eval_pessimism_by])):
+                           ("eval_pessimism_by", [p for p, _ in self.eval_pessimism_by]),
+                           ("eval_transition_by", [p for p, _ in self.eval_transition_by])):
             if unknown := sorted(set(named) - set(self.phases)):
                 raise ConfigurationError(f"task {self.name!r}: {key} names {unknown}, not among its phases "
                                          f"{list(self.phases)}")
@@ -230,8 +236,9 @@ class TaskSpec:
     @property
     def pessimism(self) -> Pessimism:
         """The evaluation models' lower bounds (``eval_pessimism``, ``eval_stay``, ``eval_stay_phases``,
-        ``eval_pessimism_by``)."""
-        return Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases, self.eval_pessimism_by)
+        ``eval_pessimism_by``, ``eval_transition_by``)."""
+        return Pessimism(self.eval_pessimism, self.eval_stay, self.eval_stay_phases, self.eval_pessimism_by,
+                         self.eval_transition_by)
 
 
 TASKS = {
@@ -966,21 +973,48 @@ def _pull(leg, est, policy, V, n):
     return _pullback(leg, est, policy, V, n)
 
 
-def solve_task(models: TaskModels, gamma=0.95, mode="composite", report=False) -> TaskPolicy:
+def transition_radii(models: TaskModels, pessimism: Pessimism) -> list[np.ndarray] | None:
+    """Per phase, the L1 radius c / sqrt(n) of each of its model's actions (``Pessimism.transition_by``;
+    n the pair's real sample count); None when no phase has one (every T exact)."""
+    cs = [pessimism.transition_for(ph.name) for ph in models.phases]
+    if not any(cs):
+        return None
+    return [c / np.sqrt(np.maximum(np.asarray(e.n, dtype=np.float64), 1.0)) for c, e in zip(cs, models.ests)]
+
+
+def _optimum(M, gamma, radius):
+    """Value iteration on M: ``catmdp.value_iteration``, or ``catmdp.robust`` with ``radius``."""
+    import catmdp
+    from catmdp.robust import robust_value_iteration
+
+    if radius is None:
+        return catmdp.value_iteration(M.to_float(), gamma, tol=1e-8)
+    return robust_value_iteration(M, gamma, radius, tol=1e-8)
+
+
+def solve_task(models: TaskModels, gamma=0.95, mode="composite", report=False, radius=None) -> TaskPolicy:
     """Compose (``catmdp.ZigZag``) and solve: ``composite`` = value iteration on C_n;
-    ``stitched`` = each component alone, ``catmdp.stitched_policy``.  ``report``: also run
-    ``catmdp.check_theorem3(Z, gamma, exact=False)`` and the forward-moving check."""
+    ``stitched`` = each component alone, ``catmdp.stitched_policy``.  ``radius``: per phase,
+    one L1 radius per action of its model (``transition_radii``): robust value iteration,
+    each radius carried to the apex along its leg.  ``report``: also run
+    ``catmdp.check_theorem3(Z, gamma, exact=False)`` (of the nominal models) and the
+    forward-moving check."""
     import catmdp
 
     zz = models.zigzag()
     comp = zz.composite()
     if mode == "composite":
-        res = catmdp.value_iteration(comp.apex.to_float(), gamma, tol=1e-8)
+        r_apex = None
+        if radius is not None:  # interfaces have no actions: each apex action is one phase's
+            r_apex = np.zeros(comp.apex.n_actions)
+            for leg, r in zip(comp.legs, radius):
+                r_apex[np.asarray(leg.g, dtype=np.int64)] = r
+        res = _optimum(comp.apex, gamma, r_apex)
         V, pol = np.asarray(res.values, float), np.asarray(res.policy, np.int64)
     elif mode == "stitched":
         pis, Vs = [], []
-        for M in models.mdps:
-            r = catmdp.value_iteration(M.to_float(), gamma, tol=1e-8)
+        for i, M in enumerate(models.mdps):
+            r = _optimum(M, gamma, None if radius is None else radius[i])
             pis.append(np.asarray(r.policy, np.int64))
             Vs.append(np.asarray(r.values, float))
         pol, _ = catmdp.stitched_policy(zz, pis)

@@ -279,6 +279,46 @@ def test_pessimism_by_is_checked_where_it_is_made():
         ap.parse_args(["--pessimism-by", "place=x"])
 
 
+def test_transition_bound_solves_the_named_phases_robustly(stack_data):
+    """Pessimism(transition_by=(("lift", c),)): lift's actions get L1 radius c / sqrt(n), the other
+    phases 0; the composite is then solved by catmdp.robust, whose values never exceed the nominal
+    ones and equal them at c = 0; the option parses, is checked and names its held-out file."""
+    import argparse
+
+    from catmdp.robust import robust_value_iteration
+    from robosuite_bridge import study
+    from robosuite_bridge.tasks import transition_radii
+
+    phases = phases_for("stack")
+    m = build_task_models(stack_data, phases)
+    assert transition_radii(m, Pessimism()) is None
+    radii = transition_radii(m, Pessimism(transition_by=(("lift", 2.0),)))
+    for ph, r, e in zip(phases, radii, m.ests):
+        np.testing.assert_allclose(r, (2.0 if ph.name == "lift" else 0.0) / np.sqrt(e.n))
+    plain, zero = solve_task(m, 0.95), solve_task(m, 0.95, radius=[0 * r for r in radii])
+    rob = solve_task(m, 0.95, radius=radii)
+    for a, z, b in zip(plain.values, zero.values, rob.values):
+        np.testing.assert_allclose(z, a, atol=1e-7)
+        assert np.all(b <= a + 1e-7)
+    lift = phases.index(next(ph for ph in phases if ph.name == "lift"))
+    assert np.any(rob.values[lift] < plain.values[lift] - 1e-3)
+    own = robust_value_iteration(m.mdps[lift], 0.95, radii[lift])  # stitched: each phase alone
+    st_rob = solve_task(m, 0.95, mode="stitched", radius=radii)
+    acts = m.mdps[lift].action_counts > 0  # its goal cells take the next phase's values on the apex
+    np.testing.assert_allclose(st_rob.values[lift][acts], own.values[acts], atol=1e-6)
+    for bad in ((("lift", -1.0),), (("lift", 0.1), ("lift", 0.2))):
+        with pytest.raises(ValueError, match="transition_by"):
+            Pessimism(transition_by=bad)
+    with pytest.raises(ValueError, match="'stack'.*eval_transition_by.*'transport'"):
+        replace(TASKS["stack"], eval_transition_by=(("transport", 0.1),))
+    can = replace(TASKS["can"], eval_transition_by=(("lift", 0.5),))
+    assert can.pessimism.transition_for("lift") == 0.5 and can.pessimism.transition_for("place") == 0.0
+    assert study.heldout_name("can", can) == "heldout_ptlift0.5.csv"
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--pessimism-t", "lift=0.5"])) == {"eval_transition_by": (("lift", 0.5),)}
+
+
 def test_place_y_splits_the_y_axis_alone():
     """TaskSpec.place_y: place's dy edges, dx's unchanged; a sample's cell splits by its side of the new edge."""
     from robosuite_bridge import study
