@@ -53,6 +53,7 @@ nav:
       - Round 39: rounds/round_39.md
       - Round 40: rounds/round_40.md
       - Round 41: rounds/round_41.md
+      - Round 42: rounds/round_42.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
