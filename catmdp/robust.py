@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from .errors import ConvergenceError, SolverError
 from .mdp import MDP
-from .solve import DEFAULT_TOL, SolveResult, _check_gamma, _check_values, _prep, _segmax, greedy
+from .solve import DEFAULT_TOL, SolveResult, _check_gamma, _check_values, _corrected, _prep, _segmax, greedy
 
 __all__ = ["robust_value_iteration", "worst_case"]
 
@@ -129,7 +129,6 @@ def robust_value_iteration(M: MDP, gamma, radius, tol: float = DEFAULT_TOL, max_
     if M.n_actions == 0:
         return SolveResult(np.zeros(n), np.zeros(0), greedy(M, np.zeros(0)), 0, 0.0, 0.0,
                            "robust_value_iteration", False, 0, g)
-    c = g / (1.0 - g)
     BV = np.empty(n)
     it = 0
     order = None
@@ -138,17 +137,14 @@ def robust_value_iteration(M: MDP, gamma, radius, tol: float = DEFAULT_TOL, max_
         Q = M.R + g * ev
         _segmax(p, Q if p.order is None else Q[p.order], BV)
         it += 1
-        D = BV - V
-        dmin, dmax = min(float(D.min()), 0.0), max(float(D.max()), 0.0)
-        width = c * (dmax - dmin) / 2.0
+        values, width, dmin, dmax = _corrected(V, BV, g, None)
         if width <= tol or it >= max_iter:
-            values = BV + c * (dmin + dmax) / 2.0
             values[p.terminal] = 0.0
             break
         V, BV = BV, V
     if width > tol:
         raise ConvergenceError(f"robust value iteration: bound {width:.3g} > tol {tol:.3g} after {it} sweeps "
-                               f"(largest residual at {M.state_name(int(np.argmax(np.abs(D))))})")
+                               f"(largest residual at {M.state_name(int(np.argmax(np.abs(BV - V))))})")
     Q = M.R + g * _robust_ev(sup, values, order)[0]
     return SolveResult(values, Q, greedy(M, Q), it, max(abs(dmin), abs(dmax)), width,
                        "robust_value_iteration", False, it * M.n_actions, g)
