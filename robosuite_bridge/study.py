@@ -169,6 +169,9 @@ PHASE_OPTIONS = (
      "closing; a leading minus needs --lift-fingers=-0.01,...): their motion as a lift axis (default none)"),
     ("--lift-offset", "lift_offset", bin_edges, "E1,E2", "the lift's hand-object xy-distance edges (m): a can "
      "pushed off the fingers as a lift axis (default none)"),
+    ("--lift-hold-grip", "lift_hold_grip", float, "ZO", "the lift's x/open executed and recorded as x/close while "
+     "the object is ZO m or more above the table column (an edge of its object-height axis, Can: 0.08 is 2 cm above "
+     "rest; default 0: off)"),
     ("--lift-close-cap", "lift_close_cap", on_off, "on|off", "the held height at most the hand's at the "
      "lift's start (fix 34; default off)"),
     ("--recycle-order", "recycle_order", on_off, "on|off", "recycle's explorer on the can's own samples, its "
@@ -555,6 +558,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
          if spec.lift_close != d.lift_close else []) + \
         ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
         (["closecap" + ("on" if spec.lift_close_cap else "off")] if spec.lift_close_cap != d.lift_close_cap else []) + \
+        ([f"holdgrip{spec.lift_hold_grip:g}"] if spec.lift_hold_grip != d.lift_hold_grip else []) + \
         (["fingers" + "-".join(f"{e:g}" for e in spec.lift_fingers)] if spec.lift_fingers != d.lift_fingers else []) + \
         (["offset" + "-".join(f"{e:g}" for e in spec.lift_offset)] if spec.lift_offset != d.lift_offset else []) + \
         (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \

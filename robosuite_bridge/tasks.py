@@ -149,6 +149,11 @@ class TaskSpec:
     lift_offset: tuple[float, ...] = ()
     """The lift's hand-object xy-distance edges (m; ``LiftDiscretizer.xy_offset_edges``): a can
     pushed off the fingers as the lift's last axis.  () : none (docs, round 41)."""
+    lift_hold_grip: float = 0.0
+    """> 0: the lift's ``x/open`` is executed and recorded as ``x/close`` while the object is this
+    high or more above the table column (m; an edge of the lift's object-height axis;
+    ``LiftPhase.hold_grip``; the zig-zag's lift: the baseline's monolithic MDP is not changed).
+    0: off (docs, round 42)."""
     lift_close_cap: bool = False
     """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
     at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
@@ -230,6 +235,10 @@ class TaskSpec:
                                 finger_rate_edges=self.lift_fingers, xy_offset_edges=self.lift_offset)
             if self.lift_close_cap:  # no spec of TASKS sets it: LiftPhase, defined below, exists by then
                 LiftPhase(d=d, close_cap=True)
+        if self.lift_hold_grip:  # no spec of TASKS sets it: phases_for, defined below, exists by then
+            if "lift" not in self.phases:
+                raise ConfigurationError(f"task {self.name!r} has no lift phase for lift_hold_grip {self.lift_hold_grip!r}")
+            phases_for(self)  # LiftPhase checks it is an edge of the object-height axis
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
 
@@ -368,12 +377,22 @@ class LiftPhase(_Phase):
     (``TaskSpec.lift_close_cap``): fix 33's remaining aborts closed 1.1-1.8 cm above the grasp
     point after an ``up1/open`` (docs, round 23)."""
     brake_steps: int = 4
+    hold_grip: float = 0.0
+    """> 0: while the object is at least this high above the table column (an edge of the
+    object-height axis, so the rule is a function of the cell), an ``x/open`` is executed and
+    recorded as ``x/close`` (``TaskSpec.lift_hold_grip``): the lift never loosens a grip that
+    holds the object up.  Can's training lifts with the can 2 cm or more above rest dropped it
+    (by over 1 cm in a step) after 3.7% of ``up1/open`` steps against 0.8% of ``up1/close``
+    (docs, round 42)."""
     name: str = "lift"
 
     def __post_init__(self):
         if self.close_cap and not self.d.close_hold_gain:
             raise ConfigurationError("LiftPhase close_cap (TaskSpec.lift_close_cap) caps the height close_hold_gain "
                                      f"(TaskSpec.lift_close_hold) servoes to; its close_hold_gain is {self.d.close_hold_gain!r}")
+        if self.hold_grip and self.hold_grip not in self.d.edges_zo:
+            raise ConfigurationError(f"LiftPhase hold_grip (TaskSpec.lift_hold_grip) must be an edge of the lift's "
+                                     f"object-height axis {self.d.edges_zo}, got {self.hold_grip!r}")
 
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells)
@@ -390,7 +409,17 @@ class LiftPhase(_Phase):
         ctx.pop("close_z", None)
 
     def executed(self, a, F, ctx):
-        """``hold0/open`` at the hand while braking (``brake_speed``), else a."""
+        """``hold0/open`` at the hand while braking (``brake_speed``); ``x/close`` for an
+        ``x/open`` while the object is ``hold_grip`` or more above the table column; else a."""
+        a = self._braked(a, F, ctx)
+        ng = len(self.d.grip_moves)
+        if self.hold_grip and self.d.grip_moves[a % ng] < 0:
+            F = np.asarray(F)
+            if F[5] - F[TABLE] >= self.hold_grip:
+                return a - a % ng + self.d.grip_moves.index(max(self.d.grip_moves))
+        return a
+
+    def _braked(self, a, F, ctx):
         k = ctx.get("braked")
         if k is None:
             return a
@@ -746,7 +775,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   finger_rate_edges=spec.lift_fingers,
                                                   xy_offset_edges=spec.lift_offset),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
-                                 close_cap=spec.lift_close_cap,
+                                 close_cap=spec.lift_close_cap, hold_grip=spec.lift_hold_grip,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per
                                  # step; 25 cut off training lifts (seed 0, last half of the 40k:
                                  # 106 of 114 lift failures at the horizon; measured, see docs).

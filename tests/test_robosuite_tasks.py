@@ -1765,6 +1765,39 @@ def test_the_lift_brake_executes_and_records_hold_open_at_the_hand():
             replace(can, lift_brake=bad)
 
 
+def test_the_lift_holds_a_grip_that_holds_the_object_up():
+    """``TaskSpec.lift_hold_grip``: an ``x/open`` is executed and recorded as ``x/close`` while the
+    object is that high or more above the table column (a union of cells: the edge is one of the
+    object-height axis'), untouched below it, and every action untouched without the rule; the
+    rule runs after the brake; the edge must be one of the axis'."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    lift, off = phases_for(replace(can, lift_hold_grip=0.08))[1], phases_for(can)[1]
+    names = [lift.action_name(a) for a in range(lift.n_actions)]
+    assert names == ["up1/open", "up1/close", "hold0/open", "hold0/close", "down1/open", "down1/close"]
+    up, at, low = (fv([0, 0, TABLE + z + 0.01], [0, 0, TABLE + z], w=0.05, cmd=0.2) for z in (0.12, 0.0801, 0.0799))
+    for F in (up, at, low):
+        ctx: dict = {}
+        lift.start(F, ctx)
+        held = F is not low
+        assert [lift.executed(a, F, ctx) for a in range(6)] == ([1, 1, 3, 3, 5, 5] if held else list(range(6)))
+        assert [off.executed(a, F, ctx) for a in range(6)] == list(range(6))
+    c_at, c_low = lift.cells(np.stack([at, low]))
+    assert np.unravel_index(c_at, lift.grid.shape)[0] == np.unravel_index(c_low, lift.grid.shape)[0] + 1
+    braked = phases_for(replace(can, lift_hold_grip=0.08, lift_brake=0.03))[1]
+    fast = up.copy()
+    fast[9:12] = (0.05, 0.0, 0.0)
+    ctx = {}
+    braked.start(fast, ctx)
+    assert braked.executed(1, fast, ctx) == 3  # the brake's hold0/open, then held closed
+    assert heldout_name("can", replace(can, lift_hold_grip=0.08)) == "heldout_holdgrip0.08.csv"
+    with pytest.raises(ConfigurationError, match="hold_grip.*edge"):
+        replace(can, lift_hold_grip=0.09)
+    with pytest.raises(ConfigurationError, match="no lift phase"):
+        replace(TASKS["stack"], phases=("reach",), lift_hold_grip=0.04)
+
+
 def test_the_lift_closes_in_place_while_the_grip_is_open():
     """``TaskSpec.lift_close`` (``LiftDiscretizer.close_in_place``): a close action's z move is
     sent as 0 while the gripper's accumulated command is below the edge, and as chosen from
