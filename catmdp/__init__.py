@@ -10,6 +10,7 @@ from .mdp import ATOL, MDP, empty_mdp, point_mdp
 from .morphism import Morphism, identity, initial, terminal
 from .reduce import lift_policy, minimize, quotient, quotient_factor
 from .reuse import ReuseResult, recycle, reuse, transport_policy
+from .robust import robust_value_iteration, worst_case
 from .solve import (
     SolveResult,
     check_terminating,
@@ -35,4 +36,5 @@ __all__ = [
     "Theorem3Report", "check_theorem3", "stitched_policy",
     "lift_policy", "minimize", "quotient", "quotient_factor",
     "ReuseResult", "recycle", "reuse", "transport_policy",
+    "robust_value_iteration", "worst_case",
 ]
