@@ -64,13 +64,15 @@ class StudyConfig:
 
 
 # --------------------------------------------------------------- exploration
-def explore_q(est, prior, terminal, gamma: float, iters: int = 300, V0=None) -> np.ndarray:
+def explore_q(est, prior, terminal, gamma: float, iters: int = 300, V0=None, blocked=None) -> np.ndarray:
     """Q over all (cell, action) by value iteration on the empirical model of ``est``, the
     ``prior`` standing in for unsampled pairs: ``("optimistic", v)`` (R-max: worth v) or
     ``("nominal", next_cell, reward)`` (arrays n_cells x n_actions, one step then the
     values); terminal cells are worth 0.  From V0 (a previous episode's values: warm start,
     the same fixed point) or zeros; stops when a sweep changes V by < 1e-6 (float, internal:
-    exploration and the evaluation fallback, never a reported value)."""
+    exploration and the evaluation fallback, never a reported value).  ``blocked``: a
+    (cell, action) mask of pairs the phase never executes as chosen (``LiftPhase.hold_grip``),
+    worth -inf: their optimism never resolves, since their samples are recorded as another pair."""
     nC, nA = est.n_cells, est.n_actions
     if len(est.pairs):
         rows = est.pairs[:, 0] * nA + est.pairs[:, 1]
@@ -85,6 +87,8 @@ def explore_q(est, prior, terminal, gamma: float, iters: int = 300, V0=None) -> 
         Q[:] = prior[2] + gamma * V[prior[1]] if prior[0] == "nominal" else prior[1]
         if len(rows):
             Q.ravel()[rows] = est.R_float + gamma * (P @ V)
+        if blocked is not None:
+            Q[blocked] = -np.inf
         V2 = Q.max(axis=1)
         V2[term] = 0.0
         if np.max(np.abs(V2 - V)) < 1e-6:

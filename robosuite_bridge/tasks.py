@@ -419,6 +419,16 @@ class LiftPhase(_Phase):
                 return a - a % ng + self.d.grip_moves.index(max(self.d.grip_moves))
         return a
 
+    def blocked_actions(self):
+        """(cell, action) mask of the pairs never executed as chosen (``hold_grip``'s opens in the
+        cells where the object is that high), or None: the explorer never picks them."""
+        if not self.hold_grip:
+            return None
+        zo = np.unravel_index(np.arange(self.n_cells), self.grid.shape)[0]
+        held = zo >= self.d.edges_zo.index(self.hold_grip) + 1
+        opens = np.array([self.d.grip_moves[a % len(self.d.grip_moves)] < 0 for a in range(self.n_actions)])
+        return held[:, None] & opens[None, :]
+
     def _braked(self, a, F, ctx):
         k = ctx.get("braked")
         if k is None:
@@ -1079,6 +1089,10 @@ class PhaseExplorer:
 
         self.phases, self.epsilon = phases, epsilon
         self.random = [ph.random_actions() if hasattr(ph, "random_actions") else None for ph in phases]
+        self.blocked = [ph.blocked_actions() if hasattr(ph, "blocked_actions") else None for ph in phases]
+        for i, b in enumerate(self.blocked):
+            if b is not None:
+                self.random[i] = ~b if self.random[i] is None else self.random[i] & ~b
         sources = sources or {}
         self.q: list[np.ndarray] = []
         self.tie: list[np.ndarray | None] = []
@@ -1093,7 +1107,8 @@ class PhaseExplorer:
 
             def q_of(d, Q0, i=i, ph=ph, prior=prior):
                 V0 = None if Q0 is None else Q0.max(axis=1)
-                return explore_q(phase_estimate(d, i, ph), prior, ph.terminal_cells(), gamma, V0=V0)
+                return explore_q(phase_estimate(d, i, ph), prior, ph.terminal_cells(), gamma, V0=V0,
+                                 blocked=self.blocked[i])
             ordered = isinstance(src, tuple) and src[0] == "order"
             self.q.append(q_of(data if ordered else phase_data(data, src, i, ph), None if warm is None else warm.q[i]))
             self.tie.append(q_of(phase_data(data, src, i, ph), None if warm is None else warm.tie[i]) if ordered else None)

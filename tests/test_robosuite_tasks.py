@@ -1798,6 +1798,33 @@ def test_the_lift_holds_a_grip_that_holds_the_object_up():
         replace(TASKS["stack"], phases=("reach",), lift_hold_grip=0.04)
 
 
+def test_the_explorer_never_picks_an_open_the_held_grip_replaces(stack_data):
+    """With ``lift_hold_grip`` the lift's opens in the held cells are ``blocked_actions``: worth -inf
+    to ``explore_q`` (their samples are recorded as closes, so their optimism would never resolve)
+    and never drawn at random; elsewhere, and without the rule, the explorer is unchanged."""
+    from robosuite_bridge.tasks import PhaseExplorer
+
+    spec = replace(TASKS["stack"], lift_hold_grip=0.026)
+    phases, plain = phases_for(spec), phases_for("stack")
+    lift = phases[1]
+    b = lift.blocked_actions()
+    assert plain[1].blocked_actions() is None and b.shape == (lift.n_cells, lift.n_actions)
+    zo = np.unravel_index(np.arange(lift.n_cells), lift.grid.shape)[0]
+    held = zo >= lift.d.edges_zo.index(0.026) + 1
+    assert (b.any(axis=1) == held).all() and (b[held] == [True, False] * 3).all()
+    ex, ex0 = PhaseExplorer(stack_data, phases), PhaseExplorer(stack_data, plain)
+    assert np.isneginf(ex.q[1][b]).all() and np.isfinite(ex.q[1][~b]).all()
+    greedy = np.array([ex.act(1, c, None) for c in range(lift.n_cells)])
+    assert not b[np.arange(lift.n_cells), greedy].any()
+    rng = np.random.default_rng(0)
+    cells = np.flatnonzero(held)[:50]
+    drawn = np.array([[ex.act(1, c, rng, epsilon=1.0) for _ in range(12)] for c in cells])
+    assert not b[cells[:, None], drawn].any()
+    drawn0 = np.array([[ex0.act(1, c, rng, epsilon=1.0) for _ in range(12)] for c in cells])
+    assert b[cells[:, None], drawn0].any()  # without the rule, opens are drawn there
+    np.testing.assert_array_equal(ex.q[0], ex0.q[0])  # other phases unchanged
+
+
 def test_the_lift_closes_in_place_while_the_grip_is_open():
     """``TaskSpec.lift_close`` (``LiftDiscretizer.close_in_place``): a close action's z move is
     sent as 0 while the gripper's accumulated command is below the edge, and as chosen from
