@@ -16,8 +16,9 @@ Bellman operator is monotone, a gamma-contraction and shifts with constants
 (B(v + c) = Bv + gamma c), so the span-seminorm (MacQueen) bounds of ``solve`` hold for it
 unchanged: ``bound`` is a guaranteed bound on ||values - v_robust||_inf.
 
-Cost per sweep: one sort of the support entries, O(nnz log nnz) with nnz the entries of T
-plus one per action, then segmented sums (no Python loop over states or actions).
+Cost per sweep: O(nnz) gathers and segmented sums over the support entries (nnz: the
+entries of T plus one per action), and an O(nnz log nnz) sort only in the sweeps where the
+states' ranking changed (no Python loop over states or actions; ``benchmarks/bench_robust.py``).
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def _worst(sup: _Support, V: np.ndarray, order: np.ndarray | None = None) -> tup
     before = csum - ps - np.repeat(np.r_[0.0, csum[sup.last[:-1]]], np.diff(sup.indptr))
     delta = np.minimum(sup.half, np.maximum(1.0 - ps[sup.last], 0.0))
     take = np.clip(np.repeat(delta, np.diff(sup.indptr)) - before, 0.0, ps)
-    take[sup.last] = 0.0  # the lowest-valued entry, last of its row, receives
+    take[sup.last] = 0.0  # the lowest-valued entry, last of its row, receives (and gives nothing, round-off aside)
     q = ps - take
     q[sup.last] += delta
     return order, q

@@ -100,8 +100,9 @@ class TaskSpec:
     eval_transition_by: tuple[tuple[str, float], ...] = ()
     """The phases whose evaluation models trust each pair's T only up to an L1 radius c / sqrt(n)
     (``Pessimism.transition_by``, solved by ``catmdp.robust``): () : none, every T exact.  An
-    option (docs, round 42): the lift's remaining failures include value traps on pairs
-    sampled a few times, which a bound on the reward alone does not remove."""
+    option, not kept (docs, round 42): on seven final Can models, 20 placements each disjoint
+    from the reported ones, lift at c 0.5 and 1 and every phase at 0.5 succeeded in 136, 135 and
+    133 of 140 against the default's 137."""
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
@@ -153,7 +154,7 @@ class TaskSpec:
     """> 0: the lift's ``x/open`` is executed and recorded as ``x/close`` while the object is this
     high or more above the table column (m; an edge of the lift's object-height axis;
     ``LiftPhase.hold_grip``; the zig-zag's lift: the baseline's monolithic MDP is not changed).
-    0: off (docs, round 42)."""
+    0: off.  An option, not trained in its fixed form (docs, round 42)."""
     lift_close_cap: bool = False
     """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
     at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
@@ -383,7 +384,8 @@ class LiftPhase(_Phase):
     recorded as ``x/close`` (``TaskSpec.lift_hold_grip``): the lift never loosens a grip that
     holds the object up.  Can's training lifts with the can 2 cm or more above rest dropped it
     (by over 1 cm in a step) after 3.7% of ``up1/open`` steps against 0.8% of ``up1/close``
-    (docs, round 42)."""
+    (docs, round 42).  The explorer never picks the opens it replaces (``blocked_actions``):
+    before that fix, seed 40's training lifts ran out the horizon 201 times against 123."""
     name: str = "lift"
 
     def __post_init__(self):
