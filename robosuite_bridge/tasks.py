@@ -154,7 +154,8 @@ class TaskSpec:
     """> 0: the lift's ``x/open`` is executed and recorded as ``x/close`` while the object is this
     high or more above the table column (m; an edge of the lift's object-height axis;
     ``LiftPhase.hold_grip``; the zig-zag's lift: the baseline's monolithic MDP is not changed).
-    0: off.  An option, not trained in its fixed form (docs, round 42)."""
+    0: off.  An option, not kept (docs, round 42): on seeds 40-41 its final models succeeded in 83
+    of 100 episodes against the default's 94, its training lifts losing the can more often."""
     lift_close_cap: bool = False
     """With ``lift_close_hold``: the height an in-place close holds is at most the hand's height
     at the lift's start (``LiftPhase.close_cap``), so a close begun after an ``up*/open`` returns
