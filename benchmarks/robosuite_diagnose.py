@@ -308,7 +308,7 @@ def main(argv=None) -> int:
     env = TaskEnv(a.task, a.seed, spec)
     try:
         rows = trace_failures(env, phases, data, i, a.episodes, at,
-                              pessimism=spec.pessimism, last=a.last, sources=sources(a.seed))
+                              pessimism=spec.pessimism, last=a.last, sources=sources(a.seed), retry=spec.retry)
     finally:
         env.close()
     for r in rows:

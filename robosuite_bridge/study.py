@@ -50,6 +50,7 @@ from .tasks import (
     TaskSamples,
     TaskSpec,
     build_task_models,
+    episode_budget,
     phases_for,
     run_mono_episode,
     run_task_episode,
@@ -182,6 +183,8 @@ PHASE_OPTIONS = (
      "too (default on); off: the lift alone recycled, reach from the can's own samples (fix 38)"),
     ("--recycle-at-rest", "recycle_at_rest", on_off, "on|off", "recycle's block samples re-based to the can at "
      "rest, as reuse's (default off)"),
+    ("--retry", "retry", on_off, "on|off", "a phase's horizon or abort sends the episode back to reach within the "
+     "sum of the phases' horizons (the paper's reset to M_0; default off)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -332,7 +335,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     targets = [t for t in list(range(eval_every, steps, eval_every)) + [steps] if t > done]
     mono = Monolithic(phases) if method == "baseline" else None
     ex = None
-    horizon = sum(p.horizon for p in phases)
+    horizon = episode_budget(phases)
     try:
         while targets:
             data = TaskSamples.concat(eps)
@@ -342,7 +345,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 final = not targets
                 r = (evaluate_mono(env, mono, data, seed, eval_episodes, horizon, gamma) if mono is not None else
                      evaluate(env, phases, data, sources, seed, eval_episodes, gamma, report=report and final,
-                              log=log, pessimism=spec.pessimism))
+                              log=log, pessimism=spec.pessimism, retry=spec.retry))
                 r.update(task=task, method=method, seed=seed, train_steps=n, sampled_steps=sampled,
                          episodes=len(eps), wall_s=round(time.time() - t0, 1))
                 rows.append(r)
@@ -375,7 +378,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                     greedy, (pol, _) = greedy_chooser(phases, data, sources, gamma, ex, spec.pessimism)
                     known = exploit_policy(greedy, lambda i, c, p=pol: p.values[i][c], act)
                     act = known if exploit else settled(known, act, settle)
-                ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k)
+                ep, _, st, _ = run_task_episode(env, phases, act, [seed, k], episode=k, retry=spec.retry)
             ep.save(root / "episodes" / f"ep_{k:06d}.npz")  # atomic: a killed run resumes here
             eps.append(ep)
             n += st
@@ -440,9 +443,10 @@ def theorem3_text(pol) -> str:
 
 
 def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism: Pessimism = NO_PESSIMISM,
-             placements=None):
+             placements=None, retry=False):
     """Success of the greedy policy over ``n_eps`` episodes on placements
-    ``[placements[0], placements[1] + j]`` (default ``(seed, 1_000_000)``: the curves' own)."""
+    ``[placements[0], placements[1] + j]`` (default ``(seed, 1_000_000)``: the curves' own);
+    ``retry``: ``run_task_episode``'s."""
     p0, p1 = placements or (seed, 1_000_000)
     choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, None, pessimism, report)
     if report:
@@ -451,7 +455,7 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
     wins, steps = 0, 0
     why: dict[str, int] = {}
     for j in range(n_eps):
-        _, ok, st, r = run_task_episode(env, phases, choose, [p0, p1 + j], record=False)
+        _, ok, st, r = run_task_episode(env, phases, choose, [p0, p1 + j], record=False, retry=retry)
         wins += ok
         steps += st
         why[r] = why.get(r, 0) + 1
@@ -533,7 +537,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         env = env_for(task, seed)
         try:
             r = evaluate(env, phases, data, sources, seed, n_eps, gamma, pessimism=spec.pessimism,
-                         placements=placements)
+                         placements=placements, retry=spec.retry)
         finally:
             env.close()
         r.update(task=task, method=method, seed=seed, train_steps=len(data), sampled_steps=len(data))
@@ -571,6 +575,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["pt" + "-".join(f"{p}{c:g}" for p, c in spec.eval_transition_by)]
          if spec.eval_transition_by != d.eval_transition_by else []) + \
         ([f"th{spec.transport_horizon}"] if spec.transport_horizon != d.transport_horizon else []) + \
+        (["retry" + ("on" if spec.retry else "off")] if spec.retry != d.retry else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"

@@ -184,6 +184,12 @@ class TaskSpec:
     reuse's always are): the table column lowered by the rest heights' difference (Can: 0.03), so
     that the cube at rest lies in the can-at-rest cells of the lift.  False: as measured, the
     block's cube lifted 3 cm lies there (docs, round 41)."""
+    retry: bool = False
+    """A phase's failure (its horizon or abort) sends the episode back to the first phase, M_0, as
+    the paper's section 4.2 has it ("resetting the agent to the beginning of the task"), within the
+    episode's budget, the sum of the phases' horizons (``run_task_episode``): training and evaluation
+    episodes alike, the zig-zag's (the baseline's one MDP has that horizon already).  False: a failure
+    ends the episode, as in every run before round 43."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -1139,27 +1145,44 @@ def send_command(env, cmd, hold_yaw: bool):
     return env.step(cmd, hold_yaw=True) if hold_yaw else env.step(cmd)
 
 
-def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0):
+def episode_budget(phases) -> int:
+    """The steps an episode can take: the sum of its phases' horizons (``run_task_episode``
+    with ``retry``; the baseline's horizon, ``Monolithic``)."""
+    return int(sum(p.horizon for p in phases))
+
+
+def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, retry=False):
     """One episode through the phase chain: switch to phase i+1 when phase i's goal holds;
-    stop at robosuite's success, a phase horizon or a phase abort.
-    Returns (TaskSamples, success, steps, reason)."""
+    stop at robosuite's success, a phase horizon or a phase abort.  With ``retry``
+    (``TaskSpec.retry``, the paper's section 4.2: a sub-task's failure criterion "resets the
+    agent to the beginning of the task", M_0), a phase's horizon or abort sends the episode
+    back to the first phase instead, until ``episode_budget(phases)`` steps in all (reason
+    ``<phase>_budget``, the phase it ran out in) or a failure with no step since the last
+    reset (its own reason).  Returns (TaskSamples, success, steps, reason)."""
     env.reset(episode_seed)
     F = env.feature_vector()
     i, t, ctx = 0, 0, {}
     rows = {k: [] for k in ("F", "F2", "phase", "action", "success")}
     success, steps, reason = False, 0, "success"
+    budget, reset_at = episode_budget(phases), -1
     phases[0].start(F, ctx)
     while True:
         while i < len(phases) - 1 and phases[i].goal(F, [False])[0]:
             i, t = i + 1, 0
             phases[i].start(F, ctx)
         ph = phases[i]
-        if t >= ph.horizon:
-            reason = f"{ph.name}_horizon"
+        if retry and steps >= budget:
+            reason = f"{ph.name}_budget"
             break
-        if ph.abort(F, ctx):
-            reason = f"{ph.name}_abort"
-            break
+        failed = (f"{ph.name}_horizon" if t >= ph.horizon else
+                  f"{ph.name}_abort" if ph.abort(F, ctx) else None)
+        if failed is not None:
+            if not retry or steps == reset_at:
+                reason = failed
+                break
+            i, t, reset_at = 0, 0, steps
+            phases[0].start(F, ctx)
+            continue
         cell = int(ph.cells(F)[0])
         a = ph.executed(int(choose(i, cell)), F, ctx)
         send_command(env, ph.command(a, F, ctx), ph.hold_yaw)

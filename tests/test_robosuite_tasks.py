@@ -190,6 +190,81 @@ def test_stack_models_check_compose_and_satisfy_theorem3_report(stack_data):
         assert t.shape == (M.n_states,)
 
 
+def _episode(phases, choose, seed, retry):
+    from robosuite_bridge.tasks import run_task_episode as run
+
+    return run(FakeStack(), phases, choose, [seed, 0], retry=retry)
+
+
+def test_retry_sends_a_failed_phase_back_to_reach_within_the_budget(stack_data):
+    """TaskSpec.retry (the paper's reset to M_0): a lift that rises without the cube runs out its
+    horizon, and the episode goes on at reach, in the same simulator episode, until the budget."""
+    from robosuite_bridge.tasks import PhaseExplorer, episode_budget
+
+    phases = phases_for("stack")
+    ex = PhaseExplorer(stack_data, phases, 0.95, 0.0)
+    up_open = [phases[1].action_name(a) for a in range(phases[1].n_actions)].index("up1/open")
+    choose = lambda i, c: up_open if i == 1 else ex.act(i, c, None, 0.0)  # noqa: E731
+    s0, ok0, n0, why0 = _episode(phases, choose, 3, retry=False)
+    s1, ok1, n1, why1 = _episode(phases, choose, 3, retry=True)
+    assert not ok0 and why0 == "lift_horizon" and list(s0.phase).count(1) == phases[1].horizon
+    assert not ok1 and n1 == episode_budget(phases) == 60 + 25 + 30 and why1.endswith("_budget")
+    back = np.flatnonzero((s1.phase[:-1] == 1) & (s1.phase[1:] == 0))
+    assert len(back) >= 1 and back[0] == n0 - 1  # reach again right where the lift ran out
+    np.testing.assert_array_equal(s1.F[n0], s1.F2[n0 - 1])  # the same simulator episode goes on
+
+
+def test_retry_never_loses_an_episode_it_would_have_won(stack_data):
+    """Up to its first failure an episode with retry is the episode without it (the policy and the
+    simulator are deterministic), so every success without retry is one with it, in as many steps."""
+    from robosuite_bridge.tasks import PhaseExplorer
+
+    phases = phases_for("stack")
+    ex = PhaseExplorer(stack_data, phases, 0.95, 0.0)
+    won = lost = 0
+    for seed in range(8):
+        for lift_pick in (None, 2):  # the explorer's lift, or hold0/open for ever (a lift horizon)
+            choose = lambda i, c, a=lift_pick: a if (i == 1 and a is not None) else ex.act(i, c, None, 0.0)  # noqa: E731
+            s0, ok0, n0, why0 = _episode(phases, choose, seed, retry=False)
+            s1, ok1, n1, _ = _episode(phases, choose, seed, retry=True)
+            np.testing.assert_array_equal(s1.F[:n0], s0.F)
+            np.testing.assert_array_equal(s1.action[:n0], s0.action)
+            if ok0:
+                won += 1
+                assert ok1 and n1 == n0
+            else:
+                lost += 1
+                assert n1 > n0 or why0.endswith("_budget")
+    assert won and lost  # both kinds of episode were checked
+
+
+def test_retry_option_reaches_every_training_and_evaluation_episode(tmp_path, monkeypatch):
+    import argparse
+
+    from robosuite_bridge import study
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--retry", "on"])) == {"retry": True}
+    seen = []
+    real = study.run_task_episode
+    monkeypatch.setattr(study, "run_task_episode", lambda *a, **k: seen.append(k["retry"]) or real(*a, **k))
+    spec = study.replace(study.TASKS["stack"], retry=True)
+    study.run("stack", "compositional", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
+    assert len(seen) > 4 and all(seen)
+    seen.clear()
+    study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, spec=spec)
+    assert seen == [True, True]
+
+
+def test_retry_stops_at_a_failure_with_no_step_since_the_last_reset():
+    """A chain whose first phase fails where it starts (a lift with the hand 6 cm off the cube:
+    its xy abort) ends at that failure instead of resetting for ever."""
+    lift = phases_for("stack")[1]
+    s, ok, n, why = _episode((lift,), lambda i, c: 0, 0, retry=True)
+    assert (ok, n, why, len(s)) == (False, 0, "lift_abort", 0)
+
+
 def test_pessimistic_models_lower_rare_pairs_most(stack_data):
     phases = phases_for("stack")
     plain, pess = build_task_models(stack_data, phases), build_task_models(stack_data, phases, pessimism=Pessimism(1.0))
@@ -1100,6 +1175,7 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     spec = study.replace(study.TASKS["stack"], eval_pessimism=3.0, eval_stay=2)
     assert study.heldout_name("stack", spec) == "heldout_p3_stay2.csv"
     assert study.heldout_name("stack", study.TASKS["stack"]) == "heldout.csv"
+    assert study.heldout_name("can", study.replace(study.TASKS["can"], retry=True)) == "heldout_retryon.csv"
 
 
 def test_study_script_reports_bad_input_in_one_line(tmp_path):
