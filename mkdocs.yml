@@ -54,6 +54,7 @@ nav:
       - Round 40: rounds/round_40.md
       - Round 41: rounds/round_41.md
       - Round 42: rounds/round_42.md
+      - Round 43: rounds/round_43.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:

@@ -184,7 +184,8 @@ PHASE_OPTIONS = (
     ("--recycle-at-rest", "recycle_at_rest", on_off, "on|off", "recycle's block samples re-based to the can at "
      "rest, as reuse's (default off)"),
     ("--retry", "retry", on_off, "on|off", "a phase's horizon or abort sends the episode back to reach within the "
-     "sum of the phases' horizons (the paper's reset to M_0; default off)"),
+     "sum of the phases' horizons (the paper's reset to M_0; default off; with --heldout on a run trained without "
+     "it: at evaluation only)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 

@@ -189,7 +189,10 @@ class TaskSpec:
     the paper's section 4.2 has it ("resetting the agent to the beginning of the task"), within the
     episode's budget, the sum of the phases' horizons (``run_task_episode``): training and evaluation
     episodes alike, the zig-zag's (the baseline's one MDP has that horizon already).  False: a failure
-    ends the episode, as in every run before round 43."""
+    ends the episode, as in every run before round 43.  Not kept for training (docs, round 43: Can's
+    runs made half as many episodes, transport and place half the samples, and seed 45 ended at 0.4);
+    ``--heldout --retry on`` on a run trained without it retries at evaluation only: the default's
+    ten final models of rounds 41-42 then succeed in 488 of 500 episodes against 472 without."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
