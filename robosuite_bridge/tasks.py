@@ -438,7 +438,7 @@ class LiftPhase(_Phase):
             return None
         zo = np.unravel_index(np.arange(self.n_cells), self.grid.shape)[0]
         held = zo >= self.d.edges_zo.index(self.hold_grip) + 1
-        opens = np.array([self.d.grip_moves[a % len(self.d.grip_moves)] < 0 for a in range(self.n_actions)])
+        opens = np.asarray(self.d.grip_moves)[np.arange(self.n_actions) % len(self.d.grip_moves)] < 0
         return held[:, None] & opens[None, :]
 
     def _braked(self, a, F, ctx):
@@ -1150,7 +1150,7 @@ def send_command(env, cmd, hold_yaw: bool):
 
 def episode_budget(phases) -> int:
     """The steps an episode can take: the sum of its phases' horizons (``run_task_episode``
-    with ``retry``; the baseline's horizon, ``Monolithic``)."""
+    with ``retry``; the baseline's episode horizon in ``study.run``)."""
     return int(sum(p.horizon for p in phases))
 
 
