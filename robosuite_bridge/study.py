@@ -642,6 +642,34 @@ def success_interval(wins: int, n: int, level: float = 0.95) -> tuple[float, flo
     return float(ci.low), float(ci.high)
 
 
+def _anchors(anchors: dict | None) -> dict:
+    """``anchors``, or the authors' curves (``catmdp.plot.load_anchor_curves``), or {} without their file."""
+    if anchors is not None:
+        return anchors
+    from catmdp.plot import load_anchor_curves
+
+    try:
+        return load_anchor_curves()
+    except FileNotFoundError:
+        return {}
+
+
+def authors_final_episodes(task: str, method: str, anchors: dict) -> tuple[int, int] | None:
+    """The authors' (successful, all) evaluation episodes of ``task``/``method``'s run pooled
+    over their last ``AUTHORS_FINAL`` checkpoints and seeds (Can compositional: 489 / 500);
+    None without that run or its episode counts."""
+    run = ANCHOR_RUNS.get(task, {}).get(method)
+    if run not in anchors or anchors[run][3] is None:
+        return None
+    wins, n = (int(c) for c in anchors[run][3][-AUTHORS_FINAL:].sum(axis=0))
+    return wins, n
+
+
+def p_below(wins: int, n: int, theirs: tuple[int, int]) -> float:
+    """One-sided Fisher exact p that our ``wins`` of ``n`` is a lower success rate than theirs."""
+    return float(stats.fisher_exact([[wins, n - wins], [theirs[0], theirs[1] - theirs[0]]], alternative="less").pvalue)
+
+
 def first_reaching(steps, mean, levels=LEVELS) -> dict:
     """{level: the first of ``steps`` whose ``mean`` success is at least level (None: never)};
     means are averages of rates of 10 or 20 episodes, compared with a 1e-9 tolerance."""
@@ -665,13 +693,7 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
     one-sided Fisher exact test's p-value that our success rate is below theirs (small = a
     real shortfall, not evaluation noise).  ``means`` (and ``authors_means``) keep the
     (steps, mean) curve for ``savings``."""
-    if anchors is None:
-        from catmdp.plot import load_anchor_curves
-
-        try:
-            anchors = load_anchor_curves()
-        except FileNotFoundError:
-            anchors = {}
+    anchors = _anchors(anchors)
     out = []
     for task, method in sorted({(r["task"], r["method"]) for r in rows}):
         per: dict[int, list[tuple[int, float, int]]] = {}
@@ -698,10 +720,8 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
             x, y, _, counts = anchors[run]
             row.update(authors_run=run, authors_first_0_9=first_reaching(x, y, (0.9,))[0.9], authors_means=(x, y),
                        authors_final=float(y[-AUTHORS_FINAL:].mean()), authors_last=float(y[-1]))
-            if counts is not None:
-                a_wins, a_n = (int(c) for c in counts[-AUTHORS_FINAL:].sum(axis=0))
-                row.update(authors_wins=a_wins, authors_episodes=a_n, p_below=float(stats.fisher_exact(
-                    [[wins, n - wins], [a_wins, a_n - a_wins]], alternative="less").pvalue))
+            if (theirs := authors_final_episodes(task, method, anchors)) is not None:
+                row.update(authors_wins=theirs[0], authors_episodes=theirs[1], p_below=p_below(wins, n, theirs))
             if method != "baseline" and row["authors_first_0_9"] is not None:
                 target = row["authors_first_0_9"] / 10
                 row["target_steps"] = target
@@ -748,13 +768,18 @@ def final_episodes(paths) -> dict[tuple, Counter]:
     return out
 
 
-def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
+def paired(a: dict[tuple, Counter], b: dict[tuple, Counter], anchors: dict | None = None) -> list[dict]:
     """Two arms' ``final_episodes`` paired by (task, method, seed): per pair each arm's wins of
     its episodes, B's wins less A's and each arm's failures by kind; then the pooled row
-    ``key None`` with the two-sided Fisher exact p of the two arms' pooled counts.  The arms
-    must hold the same keys with the same episode counts (the same placements).  Two arms of
+    ``key None`` with the two-sided Fisher exact p of the two arms' pooled counts and, for an
+    arm of one task and method whose run the authors report with episode counts, ``a_authors``
+    / ``b_authors`` = (their wins, episodes, our one-sided ``p_below``), as ``summary``'s.  The
+    arms must hold the same keys with the same episode counts (the same placements).  Two arms of
     different methods (e.g. compositional against reuse), one method per task in each, pair by
-    (task, seed), keyed ``(task, "A's method vs B's", seed)``."""
+    (task, seed), keyed ``(task, "A's method vs B's", seed)``.  ``anchors``: as ``summary``'s."""
+    anchors = _anchors(anchors)
+    theirs = {arm: authors_final_episodes(runs[0][0], runs[0][1], anchors) if len(runs) == 1 else None
+              for arm, runs in (("a", sorted({k[:2] for k in a})), ("b", sorted({k[:2] for k in b})))}
     if set(a) != set(b) and (across := _across_methods(a, b)) is not None:
         a, b = across
     if set(a) != set(b):
@@ -770,6 +795,9 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter]) -> list[dict]:
                      "b_failures": {f: v for f, v in sorted(cb.items()) if f != "success"}}
         if k is None:
             row["p"] = float(stats.fisher_exact([[wa, n - wa], [wb, n - wb]]).pvalue)
+            for arm, w in (("a", wa), ("b", wb)):
+                if (t := theirs[arm]) is not None:
+                    row[f"{arm}_authors"] = (*t, p_below(w, n, t))
         rows.append(row)
     return rows
 
@@ -790,6 +818,10 @@ def _across_methods(a: dict[tuple, Counter], b: dict[tuple, Counter]):
     return tuple({(t, name[t], s): c for (t, _, s), c in x.items()} for x in (a, b))
 
 
+def _p(p: float) -> str:
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def paired_markdown(rows: list[dict]) -> str:
     """``paired`` as a markdown table."""
     def fails(d):
@@ -797,8 +829,12 @@ def paired_markdown(rows: list[dict]) -> str:
 
     lines = ["| task / method / seed | episodes | A | B | B - A | A's failures | B's failures |", "|" + " --- |" * 7]
     for r in rows:
-        p = "< 0.001" if r.get("p", 1) < 0.001 else f"{r.get('p', 1):.3f}"
-        key = f"all (two-sided Fisher p {p})" if r["key"] is None else " / ".join(map(str, r["key"]))
+        if r["key"] is None:
+            theirs = "".join(f"; {arm.upper()} vs the authors' {t[0]} / {t[1]}: one-sided p {_p(t[2])}"
+                             for arm in "ab" if (t := r.get(f"{arm}_authors")) is not None)
+            key = f"all (two-sided Fisher p {_p(r['p'])}{theirs})"
+        else:
+            key = " / ".join(map(str, r["key"]))
         lines.append(f"| {key} | {r['episodes']} | {r['a']} | {r['b']} | {r['b_minus_a']:+d} | "
                      f"{fails(r['a_failures'])} | {fails(r['b_failures'])} |")
     return "\n".join(lines)

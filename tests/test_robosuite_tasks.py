@@ -1013,6 +1013,36 @@ def test_paired_finals_count_the_last_checkpoint_and_every_heldout_row_once(tmp_
     assert "+4" in study.paired_markdown(rows) and "lift_abort 3" in study.paired_markdown(rows)
 
 
+def test_paired_finals_are_tested_against_the_authors_as_the_summary_is(tmp_path):
+    """The pooled row gives each arm of one task and method its one-sided Fisher p against the
+    authors' final episodes (the summary's ``p_below``); an arm whose run the authors do not
+    report (Can reuse) gets none, and without their episode counts neither does."""
+    from scipy import stats
+
+    from robosuite_bridge import study
+
+    anchors = {"CompPickPlaceCan-v1": (np.array([0, 10]), np.array([1.0, 0.98]), None,
+                                       np.array([[100, 100], [98, 100]]))}
+    a = study.final_episodes([_curve_csv(tmp_path / "a/curve.csv", [(1, 9000, 50, "lift_abort=4;success=46")])])
+    b = study.final_episodes([_curve_csv(tmp_path / "b/curve.csv", [(1, 9000, 50, "lift_abort=1;success=49")])])
+    pooled = study.paired(a, b, anchors)[-1]
+    assert study.authors_final_episodes("can", "compositional", anchors) == (198, 200)
+    for arm, wins in (("a", 46), ("b", 49)):
+        assert pooled[f"{arm}_authors"][:2] == (198, 200)
+        assert pooled[f"{arm}_authors"][2] == pytest.approx(stats.hypergeom.cdf(wins, 250, wins + 198, 50))
+    assert pooled["a_authors"][2] < 0.05 < pooled["b_authors"][2]
+    text = study.paired_markdown(study.paired(a, b, anchors))
+    assert f"A vs the authors' 198 / 200: one-sided p {pooled['a_authors'][2]:.3f}" in text
+    reuse = study.final_episodes([_curve_csv(tmp_path / "r/curve.csv", [(1, 9000, 50, "success=50")], method="reuse")])
+    pooled = study.paired(a, reuse, anchors)[-1]
+    assert "a_authors" in pooled and "b_authors" not in pooled
+    no_counts = {"CompPickPlaceCan-v1": anchors["CompPickPlaceCan-v1"][:3] + (None,)}
+    assert "a_authors" not in study.paired(a, b, no_counts)[-1]
+    two = a | {("stack", "compositional", 1): a[("can", "compositional", 1)]}
+    both = anchors | {"CompStack-v1": anchors["CompPickPlaceCan-v1"]}  # an arm of two tasks: neither's authors
+    assert "a_authors" not in study.paired(two, two, both)[-1]
+
+
 def test_paired_finals_refuse_unpaired_or_unequal_arms(tmp_path):
     from robosuite_bridge import study
 
