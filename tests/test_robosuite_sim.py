@@ -305,3 +305,27 @@ def test_rest_heights_of_reuse():
                 assert F[5] - F[8] == pytest.approx(h, abs=0.002), (task, j)
         finally:
             env.close()
+
+
+@pytest.mark.slow
+def test_nut_seed_0_draws_the_committed_run(tmp_path):
+    """The current code and the pinned packages (constraints.txt) still draw the study's Nut
+    seed 0 (round 17, docs/img/study_curves.csv) to its 5k checkpoint in every column but wall
+    time: the documented command, in a process of its own, so that benchmarks/_blas.py pins the
+    BLAS kernels before numpy loads (about 2.5 minutes; docs/rounds/round_44.md)."""
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, str(root / "benchmarks" / "robosuite_study.py"), "--tasks", "nut", "--methods",
+                    "compositional", "--steps", "5000", "--eval-every", "5000", "--eval-episodes", "10", "--seeds", "1",
+                    "--seed0", "0", "--out", str(tmp_path), "--no-report"], check=True, capture_output=True, cwd=root)
+    with open(tmp_path / "nut" / "compositional" / "seed_0" / "curve.csv", newline="") as fh:
+        got = list(csv.DictReader(fh))[-1]
+    with open(root / "docs" / "img" / "study_curves.csv", newline="") as fh:
+        want = next(r for r in csv.DictReader(fh) if (r["task"], r["method"], r["seed"]) == ("nut", "compositional", "0"))
+    cols = ["train_steps", "sampled_steps", "episodes", "success_rate", "eval_episodes", "eval_steps", "fallback_steps",
+            "outcomes", "forward_moving"]
+    assert {c: got[c] for c in cols} == {c: want[c] for c in cols}
