@@ -717,7 +717,7 @@ def summary(rows, anchors: dict | None = None) -> list[dict]:
                "final_wins": wins, "final_episodes": n, "final_ci": success_interval(wins, n)}
         run = ANCHOR_RUNS.get(task, {}).get(method)
         if run in anchors:
-            x, y, _, counts = anchors[run]
+            x, y = anchors[run][:2]
             row.update(authors_run=run, authors_first_0_9=first_reaching(x, y, (0.9,))[0.9], authors_means=(x, y),
                        authors_final=float(y[-AUTHORS_FINAL:].mean()), authors_last=float(y[-1]))
             if (theirs := authors_final_episodes(task, method, anchors)) is not None:

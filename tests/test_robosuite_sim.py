@@ -312,7 +312,7 @@ def test_nut_seed_0_draws_the_committed_run(tmp_path):
     """The current code and the pinned packages (constraints.txt) still draw the study's Nut
     seed 0 (round 17, docs/img/study_curves.csv) to its 5k checkpoint in every column but wall
     time: the documented command, in a process of its own, so that benchmarks/_blas.py pins the
-    BLAS kernels before numpy loads (about 2.5 minutes; docs/rounds/round_44.md)."""
+    BLAS kernels before numpy loads (2-4 minutes here; docs/rounds/round_44.md)."""
     import csv
     import subprocess
     import sys
