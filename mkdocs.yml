@@ -56,6 +56,7 @@ nav:
       - Round 42: rounds/round_42.md
       - Round 43: rounds/round_43.md
       - Round 44: rounds/round_44.md
+      - Round 45: rounds/round_45.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
