@@ -59,7 +59,7 @@ from .tasks import (
 )
 
 FIELDS = ("task", "method", "seed", "train_steps", "sampled_steps", "episodes", "success_rate", "eval_episodes",
-          "eval_steps", "fallback_steps", "outcomes", "forward_moving", "wall_s")
+          "eval_steps", "fallback_steps", "outcomes", "forward_moving", "wall_s", "placements", "episode_outcomes")
 
 ANCHOR_RUNS = {
     "lift": {"compositional": "CompLift-v1", "baseline": "BaselineCompLift-v1"},
@@ -453,16 +453,24 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
     if report:
         log(f"  forward-moving: {pol.forward_moving}")
         log(theorem3_text(pol))
-    wins, steps = 0, 0
-    why: dict[str, int] = {}
+    r = run_episodes(lambda pl: run_task_episode(env, phases, choose, pl, record=False, retry=retry)[1:], p0, p1, n_eps)
+    return r | {"fallback_steps": nfb[0], "forward_moving": pol.forward_moving}
+
+
+def run_episodes(run, p0: int, p1: int, n_eps: int) -> dict:
+    """An evaluation row's episodes: ``run(placement) -> (ok, steps, outcome)`` on placements
+    ``[p0, p1 + j]``, j < ``n_eps``; the counts, and (since round 45) ``placements`` "p0,p1" with
+    ``episode_outcomes``, each episode's outcome in placement order, which ``final_placements``
+    pairs episode by episode."""
+    wins, steps, seq = 0, 0, []
     for j in range(n_eps):
-        _, ok, st, r = run_task_episode(env, phases, choose, [p0, p1 + j], record=False, retry=retry)
+        ok, st, why = run([p0, p1 + j])
         wins += ok
         steps += st
-        why[r] = why.get(r, 0) + 1
+        seq.append(why)
     return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
-            "fallback_steps": nfb[0], "forward_moving": pol.forward_moving,
-            "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
+            "outcomes": ";".join(f"{k}={v}" for k, v in sorted(Counter(seq).items())),
+            "placements": f"{p0},{p1}", "episode_outcomes": " ".join(seq)}
 
 
 def mono_chooser(est, Q, gamma):
@@ -489,14 +497,8 @@ def mono_chooser(est, Q, gamma):
 def evaluate_mono(env, mono, data, seed, n_eps, horizon, gamma):
     est = mono.estimate(data)
     choose, nfb, _ = mono_chooser(est, mono.q_explore(est, gamma), gamma)
-    wins, steps, why = 0, 0, {}
-    for j in range(n_eps):
-        _, ok, st, r = run_mono_episode(env, mono, choose, [seed, 1_000_000 + j], horizon, record=False)
-        wins += ok
-        steps += st
-        why[r] = why.get(r, 0) + 1
-    return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
-            "fallback_steps": nfb[0], "forward_moving": "", "outcomes": ";".join(f"{k}={v}" for k, v in sorted(why.items()))}
+    r = run_episodes(lambda pl: run_mono_episode(env, mono, choose, pl, horizon, record=False)[1:], seed, 1_000_000, n_eps)
+    return r | {"fallback_steps": nfb[0], "forward_moving": ""}
 
 
 def first_steps(root, upto: int) -> TaskSamples:
@@ -742,33 +744,73 @@ def outcome_counts(text: str, where: str) -> Counter:
     return out
 
 
-def final_episodes(paths) -> dict[tuple, Counter]:
-    """The final models' evaluation episodes in the CSVs ``paths``, per (task, method, seed):
-    outcome counts summed over every row of a ``heldout*.csv`` and the last checkpoint's row of
-    any other (a run's ``curve.csv``).  A file named twice (e.g. through a link) counts once;
-    a row whose outcomes do not add up to its ``eval_episodes`` is an error naming it."""
-    def key(r):
-        return r["task"], r["method"], int(r["seed"])
+def _key(r) -> tuple:
+    return r["task"], r["method"], int(r["seed"])
 
-    out: dict[tuple, Counter] = {}
+
+def _final_rows(paths):
+    """(path, row) for the final models' evaluation rows in the CSVs ``paths``: every row of a
+    ``heldout*.csv`` and the last checkpoint's row of any other (a run's ``curve.csv``); a file
+    named twice (e.g. through a link) counts once."""
     for path in dict.fromkeys(Path(p).resolve() for p in paths):
         rows = _read(path)
         if not path.name.startswith("heldout"):
             last: dict[tuple, dict] = {}
             for r in rows:
-                if key(r) not in last or int(r["train_steps"]) > int(last[key(r)]["train_steps"]):
-                    last[key(r)] = r
+                if _key(r) not in last or int(r["train_steps"]) > int(last[_key(r)]["train_steps"]):
+                    last[_key(r)] = r
             rows = list(last.values())
-        for r in rows:
-            where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
-            c = outcome_counts(r["outcomes"], where)
-            if c.total() != int(r["eval_episodes"]):
-                raise ConfigurationError(f"{where}: outcomes add up to {c.total()}, not its {r['eval_episodes']} episodes")
-            out.setdefault(key(r), Counter()).update(c)
+        yield from ((path, r) for r in rows)
+
+
+def final_episodes(paths) -> dict[tuple, Counter]:
+    """The final models' evaluation episodes in the CSVs ``paths`` (``_final_rows``), per
+    (task, method, seed): outcome counts summed over their rows; a row whose outcomes do not add
+    up to its ``eval_episodes`` is an error naming it."""
+    out: dict[tuple, Counter] = {}
+    for path, r in _final_rows(paths):
+        where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
+        c = outcome_counts(r["outcomes"], where)
+        if c.total() != int(r["eval_episodes"]):
+            raise ConfigurationError(f"{where}: outcomes add up to {c.total()}, not its {r['eval_episodes']} episodes")
+        out.setdefault(_key(r), Counter()).update(c)
     return out
 
 
-def paired(a: dict[tuple, Counter], b: dict[tuple, Counter], anchors: dict | None = None) -> list[dict]:
+def final_placements(paths) -> dict[tuple, dict[tuple[int, int], str]]:
+    """``final_episodes`` episode by episode: per (task, method, seed), each episode's outcome by
+    its placement ``(p0, p1 + j)``, for the runs all of whose rows record them (``run_episodes``,
+    since round 45); a run with a row that does not is left out.  A row whose episodes disagree
+    with its counts, or a placement met twice in one run (a file given under two names, or a
+    curve.csv's last checkpoint with a held-out run on its own placements), is an error naming it."""
+    out: dict[tuple, dict[tuple[int, int], str]] = {}
+    unrecorded = set()
+    for path, r in _final_rows(paths):
+        where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
+        seq = (r.get("episode_outcomes") or "").split()
+        if not seq:
+            unrecorded.add(_key(r))
+            continue
+        if Counter(seq) != outcome_counts(r["outcomes"], where):
+            raise ConfigurationError(f"{where}: its episodes {dict(Counter(seq))} are not its outcomes {r['outcomes']!r}")
+        p0, p1 = (int(x) for x in r["placements"].split(","))
+        run = out.setdefault(_key(r), {})
+        for j, o in enumerate(seq):
+            if (p0, p1 + j) in run:
+                raise ConfigurationError(f"{where}: placement {[p0, p1 + j]} evaluated twice for this run")
+            run[(p0, p1 + j)] = o
+    return {k: v for k, v in out.items() if k not in unrecorded}
+
+
+def mcnemar(a_only: int, b_only: int) -> float:
+    """The exact McNemar test's two-sided p: of the episodes one arm won and the other lost on
+    the same placement, B's share against 1/2 (binomial); 1 when there are none."""
+    n = a_only + b_only
+    return float(stats.binomtest(b_only, n, 0.5).pvalue) if n else 1.0
+
+
+def paired(a: dict[tuple, Counter], b: dict[tuple, Counter], anchors: dict | None = None,
+           placed: tuple[dict, dict] | None = None) -> list[dict]:
     """Two arms' ``final_episodes`` paired by (task, method, seed): per pair each arm's wins of
     its episodes, B's wins less A's and each arm's failures by kind; then the pooled row
     ``key None`` with the two-sided Fisher exact p of the two arms' pooled counts and, for an
@@ -776,15 +818,20 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter], anchors: dict | Non
     / ``b_authors`` = (their wins, episodes, our one-sided ``p_below``), as ``summary``'s.  The
     arms must hold the same keys with the same episode counts (the same placements).  Two arms of
     different methods (e.g. compositional against reuse), one method per task in each, pair by
-    (task, seed), keyed ``(task, "A's method vs B's", seed)``.  ``anchors``: as ``summary``'s."""
+    (task, seed), keyed ``(task, "A's method vs B's", seed)``.  ``anchors``: as ``summary``'s.
+    ``placed``: the arms' ``final_placements``; a pair both of whose runs record their episodes
+    gets ``a_only`` / ``b_only``, the placements one arm won and the other lost, and when every
+    pair does, the pooled row gets their sums and ``mcnemar_p``, the exact McNemar test's: the
+    paired test, where Fisher's ``p`` treats the arms' episodes as independent."""
     anchors = _anchors(anchors)
     theirs = {arm: authors_final_episodes(runs[0][0], runs[0][1], anchors) if len(runs) == 1 else None
               for arm, runs in (("a", sorted({k[:2] for k in a})), ("b", sorted({k[:2] for k in b})))}
-    if set(a) != set(b) and (across := _across_methods(a, b)) is not None:
-        a, b = across
+    pa, pb = placed or ({}, {})
+    if set(a) != set(b) and (rekey := _across_methods(a, b)) is not None:
+        a, b, pa, pb = map(rekey, (a, b, pa, pb))
     if set(a) != set(b):
         raise ConfigurationError(f"unpaired runs: only in A {sorted(set(a) - set(b))}, only in B {sorted(set(b) - set(a))}")
-    rows = []
+    rows: list[dict] = []
     for k in sorted(a) + [None]:
         ca, cb = (sum(x.values(), Counter()) for x in (a, b)) if k is None else (a[k], b[k])
         if ca.total() != cb.total():
@@ -793,8 +840,16 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter], anchors: dict | Non
         row: dict = {"key": k, "episodes": n, "a": wa, "b": wb, "b_minus_a": wb - wa,
                      "a_failures": {f: v for f, v in sorted(ca.items()) if f != "success"},
                      "b_failures": {f: v for f, v in sorted(cb.items()) if f != "success"}}
+        if k is not None and k in pa and k in pb:
+            if set(pa[k]) != set(pb[k]):
+                raise ConfigurationError(f"{k}: A's and B's episodes are on different placements")
+            row["a_only"] = sum(pa[k][q] == "success" != pb[k][q] for q in pa[k])
+            row["b_only"] = sum(pb[k][q] == "success" != pa[k][q] for q in pa[k])
         if k is None:
             row["p"] = float(stats.fisher_exact([[wa, n - wa], [wb, n - wb]]).pvalue)
+            if rows and all("a_only" in r for r in rows):
+                row["a_only"], row["b_only"] = (sum(r[f] for r in rows) for f in ("a_only", "b_only"))
+                row["mcnemar_p"] = mcnemar(row["a_only"], row["b_only"])
             for arm, w in (("a", wa), ("b", wb)):
                 if (t := theirs[arm]) is not None:
                     row[f"{arm}_authors"] = (*t, p_below(w, n, t))
@@ -803,8 +858,9 @@ def paired(a: dict[tuple, Counter], b: dict[tuple, Counter], anchors: dict | Non
 
 
 def _across_methods(a: dict[tuple, Counter], b: dict[tuple, Counter]):
-    """``paired``'s arms re-keyed by (task, "method vs method", seed), or None unless each arm
-    has one method per task and both hold the same (task, seed) pairs."""
+    """The re-keying of ``paired``'s arms (and their placements) by (task, "method vs method",
+    seed), or None unless each arm has one method per task and both hold the same (task, seed)
+    pairs."""
     def methods(x):
         m: dict = {}
         for t, meth, _ in x:
@@ -815,7 +871,7 @@ def _across_methods(a: dict[tuple, Counter], b: dict[tuple, Counter]):
             {(t, s) for t, _, s in a} != {(t, s) for t, _, s in b}:
         return None
     name = {t: f"{next(iter(ma[t]))} vs {next(iter(mb[t]))}" for t in ma}
-    return tuple({(t, name[t], s): c for (t, _, s), c in x.items()} for x in (a, b))
+    return lambda x: {(t, name[t], s): c for (t, _, s), c in x.items()}
 
 
 def _p(p: float) -> str:
@@ -827,15 +883,18 @@ def paired_markdown(rows: list[dict]) -> str:
     def fails(d):
         return ", ".join(f"{k} {v}" for k, v in d.items()) or "-"
 
-    lines = ["| task / method / seed | episodes | A | B | B - A | A's failures | B's failures |", "|" + " --- |" * 7]
+    lines = ["| task / method / seed | episodes | A | B | B - A | won by A only, B only | A's failures | B's failures |",
+             "|" + " --- |" * 8]
     for r in rows:
         if r["key"] is None:
             theirs = "".join(f"; {arm.upper()} vs the authors' {t[0]} / {t[1]}: one-sided p {_p(t[2])}"
                              for arm in "ab" if (t := r.get(f"{arm}_authors")) is not None)
-            key = f"all (two-sided Fisher p {_p(r['p'])}{theirs})"
+            mc = f"; exact McNemar p {_p(r['mcnemar_p'])}" if "mcnemar_p" in r else ""
+            key = f"all (two-sided Fisher p {_p(r['p'])}{mc}{theirs})"
         else:
             key = " / ".join(map(str, r["key"]))
-        lines.append(f"| {key} | {r['episodes']} | {r['a']} | {r['b']} | {r['b_minus_a']:+d} | "
+        only = f"{r['a_only']}, {r['b_only']}" if "a_only" in r else "-"
+        lines.append(f"| {key} | {r['episodes']} | {r['a']} | {r['b']} | {r['b_minus_a']:+d} | {only} | "
                      f"{fails(r['a_failures'])} | {fails(r['b_failures'])} |")
     return "\n".join(lines)
 
@@ -856,7 +915,7 @@ def summary_markdown(table: list[dict]) -> str:
         a = "authors_run" in r
         lo, hi = r["final_ci"]
         pooled = f"{r['final_wins']}/{r['final_episodes']} [{lo:.2f}, {hi:.2f}]" + (
-            f" vs {r['authors_wins']}/{r['authors_episodes']} (p {r['p_below']:.3f})" if "p_below" in r else "")
+            f" vs {r['authors_wins']}/{r['authors_episodes']} (p {_p(r['p_below'])})" if "p_below" in r else "")
         cells = [r["task"], r["method"], str(r["seeds"]), n(r["first_0.9"]),
                  n(r["authors_first_0_9"]) if a else "-", n(r["target_steps"]) if "target_steps" in r else "-",
                  f"{r['final_mean']:.2f} +- {r['final_std']:.2f} ({r['steps']:,})",
@@ -1010,8 +1069,9 @@ def main(argv=None) -> int:
             paths = [p for g in arm.split(",") if g for p in sorted(glob.glob(g))]
             if not paths:
                 raise ConfigurationError(f"--paired: no CSV matches {arm!r}")
-            arms.append(final_episodes(paths))
-        print(paired_markdown(paired(*arms)))
+            arms.append((final_episodes(paths), final_placements(paths)))
+        (ea, pa), (eb, pb) = arms
+        print(paired_markdown(paired(ea, eb, placed=(pa, pb))))
         return 0
     tasks = [t for t in a.tasks.split(",") if t]
     methods = [m for m in a.methods.split(",") if m]

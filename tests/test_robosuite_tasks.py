@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections import Counter
 from dataclasses import replace
 from fractions import Fraction
 
@@ -881,6 +882,8 @@ def test_study_summary_aligns_seeds_by_checkpoint_and_judges_the_target():
     assert (f"| stack | compositional | 2 | 1,020 | 20,000 | 2,000 | 0.95 +- 0.05 (3,050) | 0.93 (0.90) | yes | "
             f"19/20 [{lo:.2f}, {hi:.2f}] vs 465/500 (p {comp['p_below']:.3f}) |") in text
     assert "| stack | baseline | 1 | never | - | - | 0.00 +- 0.00 (1,000) | - | - | 0/10 [0.00, 0.31] |" in text
+    low = study.summary([row(0, 1000, 0.0), row(1, 1000, 0.1)], anchors)  # p as --paired prints it
+    assert "1/20 [0.00, 0.25] vs 465/500 (p < 0.001) |" in study.summary_markdown(low)
     with pytest.raises(ConfigurationError, match="stack/compositional seed 1 at 2000 steps has no eval_episodes"):
         study.summary([{k: v for k, v in r.items() if k != "eval_episodes" or r is not rows[4]} for r in rows], anchors)
     # a final below the authors' fails the target even when 0.9 came early; 0.92 beats their
@@ -983,13 +986,86 @@ def test_success_interval_is_the_exact_binomial_one_and_p_below_is_fishers_tail(
     assert got["p_below"] < 0.05 and got["met"] is False
 
 
-def _curve_csv(path, rows, method="compositional"):
+def _curve_csv(path, rows, method="compositional", episodes=None):
+    """A CSV of evaluation rows (seed, steps, episodes, outcomes); ``episodes``: per row its
+    (placements "p0,p1", episode outcomes), as ``run_episodes`` records them."""
     from robosuite_bridge import study
 
     path.parent.mkdir(parents=True, exist_ok=True)
     study._write(path, [{"task": "can", "method": method, "seed": s, "train_steps": t, "eval_episodes": n,
-                         "outcomes": o} for s, t, n, o in rows])
+                         "outcomes": o} | (dict(zip(("placements", "episode_outcomes"), episodes[i])) if episodes else {})
+                        for i, (s, t, n, o) in enumerate(rows)])
     return str(path)
+
+
+def test_run_episodes_records_each_outcome_in_placement_order():
+    from robosuite_bridge import study
+
+    seen = []
+
+    def run(pl):
+        seen.append(list(pl))
+        return pl[1] % 3 == 0, 10 + pl[1] % 3, "success" if pl[1] % 3 == 0 else f"kind{pl[1] % 3}"
+
+    r = study.run_episodes(run, 4, 30, 5)
+    assert seen == [[4, 30 + j] for j in range(5)]
+    assert r["episode_outcomes"] == "success kind1 kind2 success kind1" and r["placements"] == "4,30"
+    assert (r["success_rate"], r["eval_episodes"], r["eval_steps"], r["outcomes"]) == (0.4, 5, 54, "kind1=2;kind2=1;success=2")
+
+
+def test_paired_finals_pair_recorded_episodes_placement_by_placement(tmp_path):
+    """With each episode recorded by placement, the pairs give the placements won by one arm
+    only and the pooled row the exact McNemar test (binomial on those), which Fisher's test of
+    the pooled counts cannot give; a run with an unrecorded row, or an arm on other placements,
+    is not paired so; episodes that disagree with their counts, or a placement met twice, are errors."""
+    from scipy import stats
+
+    from robosuite_bridge import study
+
+    ok, lh = "success", "lift_horizon"
+    a = [_curve_csv(tmp_path / "a/heldout.csv", [(1, 9000, 4, "lift_horizon=1;success=3"), (2, 9000, 3, "success=3")],
+                    episodes=[("7,2000000", f"{ok} {lh} {ok} {ok}"), ("7,2000000", f"{ok} {ok} {ok}")]),
+         _curve_csv(tmp_path / "a/heldout_at7-2000004.csv", [(1, 9000, 2, "lift_horizon=2")],
+                    episodes=[("7,2000004", f"{lh} {lh}")])]
+    b = [_curve_csv(tmp_path / "b/heldout.csv", [(1, 9000, 4, "lift_horizon=1;success=3"), (2, 9000, 3, "success=3")],
+                    episodes=[("7,2000000", f"{lh} {ok} {ok} {ok}"), ("7,2000000", f"{ok} {ok} {ok}")]),
+         _curve_csv(tmp_path / "b/heldout_at7-2000004.csv", [(1, 9000, 2, "success=2")],
+                    episodes=[("7,2000004", f"{ok} {ok}")])]
+    pa, pb = study.final_placements(a), study.final_placements(b)
+    assert pa[("can", "compositional", 1)] == {(7, 2_000_000): ok, (7, 2_000_001): lh, (7, 2_000_002): ok,
+                                               (7, 2_000_003): ok, (7, 2_000_004): lh, (7, 2_000_005): lh}
+    rows = study.paired(study.final_episodes(a), study.final_episodes(b), placed=(pa, pb))
+    assert [(r["a_only"], r["b_only"]) for r in rows] == [(1, 3), (0, 0), (1, 3)]  # equal counts hide 1 + 1 swaps
+    assert rows[-1]["mcnemar_p"] == pytest.approx(stats.binomtest(3, 4, 0.5).pvalue) == pytest.approx(0.625)
+    assert rows[-1]["p"] == pytest.approx(stats.fisher_exact([[6, 3], [8, 1]]).pvalue)
+    text = study.paired_markdown(rows)
+    assert "exact McNemar p 0.625" in text and "| 1, 3 |" in text
+    # reuse against compositional: paired by task and seed, placements too
+    r = [_curve_csv(tmp_path / "r/heldout.csv", [(1, 9000, 4, "success=4"), (2, 9000, 3, "lift_horizon=3")],
+                    method="reuse", episodes=[("7,2000000", " ".join([ok] * 4)), ("7,2000000", " ".join([lh] * 3))])]
+    a1 = a[:1]
+    rows = study.paired(study.final_episodes(a1), study.final_episodes(r), placed=(study.final_placements(a1),
+                                                                                    study.final_placements(r)))
+    assert rows[-1]["key"] is None and (rows[-1]["a_only"], rows[-1]["b_only"]) == (3, 1)
+    # a run with one unrecorded row is not paired placement by placement, and then neither is the pooled row
+    u = a + [_curve_csv(tmp_path / "a/heldout_more.csv", [(2, 9000, 1, "success=1")])]
+    assert set(study.final_placements(u)) == {("can", "compositional", 1)}
+    rows = study.paired(study.final_episodes(u), study.final_episodes(b + [u[-1]]),
+                        placed=(study.final_placements(u), study.final_placements(b + [u[-1]])))
+    assert "a_only" in rows[0] and "a_only" not in rows[1] and "mcnemar_p" not in rows[-1]
+    assert "McNemar" not in study.paired_markdown(rows) and "| - |" in study.paired_markdown(rows)
+    with pytest.raises(ConfigurationError, match="different placements"):
+        shifted = [_curve_csv(tmp_path / "c/heldout.csv", [(2, 9000, 3, "success=3")], episodes=[("7,2000001", "success " * 3)])]
+        two = a[:1]
+        study.paired({k: v for k, v in study.final_episodes(two).items() if k[2] == 2}, study.final_episodes(shifted),
+                     placed=({k: v for k, v in study.final_placements(two).items() if k[2] == 2},
+                             study.final_placements(shifted)))
+    with pytest.raises(ConfigurationError, match=r"placement \[7, 2000000\] evaluated twice"):
+        study.final_placements(a + [_curve_csv(tmp_path / "a/heldout_copy.csv", [(1, 9000, 1, "success=1")],
+                                               episodes=[("7,2000000", ok)])])
+    with pytest.raises(ConfigurationError, match="are not its outcomes 'success=1'"):
+        study.final_placements([_curve_csv(tmp_path / "d/heldout.csv", [(1, 9000, 1, "success=1")],
+                                           episodes=[("7,2000000", lh)])])
 
 
 def test_paired_finals_count_the_last_checkpoint_and_every_heldout_row_once(tmp_path):
@@ -1193,6 +1269,14 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     assert [(r["seed"], r["eval_episodes"]) for r in rows] == [(0, 3), (1, 3)]
     saved = list(csv.DictReader(open(tmp_path / "stack" / "compositional" / "heldout.csv")))
     assert [float(r["success_rate"]) for r in saved] == [r["success_rate"] for r in rows]
+    # each episode recorded in placement order, and read back by placement with the run's own checkpoint
+    assert [r["placements"] for r in saved] == ["7,2000000"] * 2
+    for r in saved:
+        assert Counter(r["episode_outcomes"].split()) == study.outcome_counts(r["outcomes"], "here")
+    held = study.final_placements([tmp_path / "stack" / "compositional" / "heldout.csv",
+                                   tmp_path / "stack" / "compositional" / "seed_0" / "curve.csv"])
+    assert set(held) == {("stack", "compositional", 0), ("stack", "compositional", 1)}
+    assert sorted(held[("stack", "compositional", 0)]) == [(0, 1_000_000)] + [(7, 2_000_000 + j) for j in range(3)]
     seeds.clear()
     study.heldout(tmp_path, "stack", [1], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, placements=(0, 1_000_000))
     assert seeds == [[0, 1_000_000], [0, 1_000_001]]  # seed 1's model on seed 0's evaluation placements
