@@ -749,9 +749,9 @@ def _key(r) -> tuple:
 
 
 def _final_rows(paths):
-    """(path, row) for the final models' evaluation rows in the CSVs ``paths``: every row of a
+    """(where, row) for the final models' evaluation rows in the CSVs ``paths``: every row of a
     ``heldout*.csv`` and the last checkpoint's row of any other (a run's ``curve.csv``); a file
-    named twice (e.g. through a link) counts once."""
+    named twice (e.g. through a link) counts once.  ``where`` names the row in errors."""
     for path in dict.fromkeys(Path(p).resolve() for p in paths):
         rows = _read(path)
         if not path.name.startswith("heldout"):
@@ -760,7 +760,7 @@ def _final_rows(paths):
                 if _key(r) not in last or int(r["train_steps"]) > int(last[_key(r)]["train_steps"]):
                     last[_key(r)] = r
             rows = list(last.values())
-        yield from ((path, r) for r in rows)
+        yield from ((f"{path}, seed {r['seed']} at {r['train_steps']} steps", r) for r in rows)
 
 
 def final_episodes(paths) -> dict[tuple, Counter]:
@@ -768,8 +768,7 @@ def final_episodes(paths) -> dict[tuple, Counter]:
     (task, method, seed): outcome counts summed over their rows; a row whose outcomes do not add
     up to its ``eval_episodes`` is an error naming it."""
     out: dict[tuple, Counter] = {}
-    for path, r in _final_rows(paths):
-        where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
+    for where, r in _final_rows(paths):
         c = outcome_counts(r["outcomes"], where)
         if c.total() != int(r["eval_episodes"]):
             raise ConfigurationError(f"{where}: outcomes add up to {c.total()}, not its {r['eval_episodes']} episodes")
@@ -785,8 +784,7 @@ def final_placements(paths) -> dict[tuple, dict[tuple[int, int], str]]:
     curve.csv's last checkpoint with a held-out run on its own placements), is an error naming it."""
     out: dict[tuple, dict[tuple[int, int], str]] = {}
     unrecorded = set()
-    for path, r in _final_rows(paths):
-        where = f"{path}, seed {r['seed']} at {r['train_steps']} steps"
+    for where, r in _final_rows(paths):
         seq = (r.get("episode_outcomes") or "").split()
         if not seq:
             unrecorded.add(_key(r))
