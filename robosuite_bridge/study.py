@@ -186,6 +186,9 @@ PHASE_OPTIONS = (
     ("--retry", "retry", on_off, "on|off", "a phase's horizon or abort sends the episode back to reach within the "
      "sum of the phases' horizons (the paper's reset to M_0; default off; with --heldout on a run trained without "
      "it: at evaluation only)"),
+    ("--authors-episode", "authors_episode", on_off, "on|off", "evaluation episodes as the authors' code runs them: "
+     "no phase horizon or abort, their time limit (Stack, Nut 75, Can 100 steps), Can's reach failure (the can moved "
+     "1 cm); training episodes unchanged (default off; not with --retry on)"),
 )
 """The ``TaskSpec`` settings of a run's phases as options: (flag, field, type, metavar, help)."""
 
@@ -310,6 +313,9 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     phases = phases_for(spec)
     sources, frozen = sources_for(method, task, lift, spec)
     settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
+    if method == "baseline" and spec.authors_episode:
+        raise ConfigurationError("--authors-episode runs the zig-zag's evaluation episodes (its phases), not the "
+                                 "baseline's")
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
         raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "
@@ -346,7 +352,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
                 final = not targets
                 r = (evaluate_mono(env, mono, data, seed, eval_episodes, horizon, gamma) if mono is not None else
                      evaluate(env, phases, data, sources, seed, eval_episodes, gamma, report=report and final,
-                              log=log, pessimism=spec.pessimism, retry=spec.retry))
+                              log=log, pessimism=spec.pessimism, retry=spec.retry, authors=spec.authors))
                 r.update(task=task, method=method, seed=seed, train_steps=n, sampled_steps=sampled,
                          episodes=len(eps), wall_s=round(time.time() - t0, 1))
                 rows.append(r)
@@ -444,16 +450,17 @@ def theorem3_text(pol) -> str:
 
 
 def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=print, pessimism: Pessimism = NO_PESSIMISM,
-             placements=None, retry=False):
+             placements=None, retry=False, authors=None):
     """Success of the greedy policy over ``n_eps`` episodes on placements
     ``[placements[0], placements[1] + j]`` (default ``(seed, 1_000_000)``: the curves' own);
-    ``retry``: ``run_task_episode``'s."""
+    ``retry``, ``authors``: ``run_task_episode``'s."""
     p0, p1 = placements or (seed, 1_000_000)
     choose, (pol, nfb) = greedy_chooser(phases, data, sources, gamma, None, pessimism, report)
     if report:
         log(f"  forward-moving: {pol.forward_moving}")
         log(theorem3_text(pol))
-    r = run_episodes(lambda pl: run_task_episode(env, phases, choose, pl, record=False, retry=retry)[1:], p0, p1, n_eps)
+    r = run_episodes(lambda pl: run_task_episode(env, phases, choose, pl, record=False, retry=retry,
+                                                     authors=authors)[1:], p0, p1, n_eps)
     return r | {"fallback_steps": nfb[0], "forward_moving": pol.forward_moving}
 
 
@@ -540,7 +547,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
         env = env_for(task, seed)
         try:
             r = evaluate(env, phases, data, sources, seed, n_eps, gamma, pessimism=spec.pessimism,
-                         placements=placements, retry=spec.retry)
+                         placements=placements, retry=spec.retry, authors=spec.authors)
         finally:
             env.close()
         r.update(task=task, method=method, seed=seed, train_steps=len(data), sampled_steps=len(data))
@@ -579,6 +586,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
          if spec.eval_transition_by != d.eval_transition_by else []) + \
         ([f"th{spec.transport_horizon}"] if spec.transport_horizon != d.transport_horizon else []) + \
         (["retry" + ("on" if spec.retry else "off")] if spec.retry != d.retry else []) + \
+        (["authors" + ("on" if spec.authors_episode else "off")] if spec.authors_episode != d.authors_episode else []) + \
         ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"

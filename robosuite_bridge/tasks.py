@@ -52,7 +52,8 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "transition_radii", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "run_task_episode", "PhaseExplorer", "yaw_error", "yaw_servo", "handle_turn"]
+           "N_TASK_FEAT", "AUTHORS_EPISODE", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
+           "yaw_servo", "handle_turn"]
 
 N_TASK_FEAT = 16
 OBJ = slice(3, 6)
@@ -193,6 +194,11 @@ class TaskSpec:
     runs made half as many episodes, transport and place half the samples, and seed 45 ended at 0.4);
     ``--heldout --retry on`` on a run trained without it retries at evaluation only: the default's
     ten final models of rounds 41-42 then succeed in 488 of 500 episodes against 472 without."""
+    authors_episode: bool = False
+    """Evaluation episodes (the curves' checkpoints and ``--heldout``; never training episodes) run
+    as the authors' code runs them (``AUTHORS_EPISODE``, docs round 46): no phase horizon or abort
+    ends the episode, only robosuite's success, the authors' time limit for the task, or their one
+    failure criterion (Can's reach).  False: our episode (``run_task_episode``).  Not with ``retry``."""
     frontier: bool = True
     """Exploit episodes follow the greedy policy only where its model values the state above
     0 and explore elsewhere (``study.frontier``); False: the greedy policy everywhere.
@@ -250,8 +256,16 @@ class TaskSpec:
             if "lift" not in self.phases:
                 raise ConfigurationError(f"task {self.name!r} has no lift phase for lift_hold_grip {self.lift_hold_grip!r}")
             phases_for(self)  # LiftPhase checks it is an edge of the object-height axis
+        if self.authors_episode and self.retry:
+            raise ConfigurationError(f"task {self.name!r}: authors_episode and retry are two different episodes "
+                                     "(the authors' has no reset within it); choose one")
         if self.turn_handle > 0 and not self.servo_yaw:
             raise ConfigurationError(f"task {self.name!r}: turn_handle needs servo_yaw (OSC_POSE turns the hand)")
+
+    @property
+    def authors(self) -> AuthorsEpisode | None:
+        """The authors' evaluation episode of this task with ``authors_episode``, else None (ours)."""
+        return AUTHORS_EPISODE[self.name] if self.authors_episode else None
 
     @property
     def pessimism(self) -> Pessimism:
@@ -1148,36 +1162,64 @@ def send_command(env, cmd, hold_yaw: bool):
     return env.step(cmd, hold_yaw=True) if hold_yaw else env.step(cmd)
 
 
+@dataclass(frozen=True)
+class AuthorsEpisode:
+    """An evaluation episode as the authors' code runs one (``bakirtzisg/ComposeX``: ``train_comp_sac.py``'s
+    ``evaluate()`` on ``compx/environments/*.py``; docs, round 46): the sub-tasks switch one way on their
+    success criteria and have no horizons; the episode ends at robosuite's success, at gym's TimeLimit
+    (``steps``, the env's ``max_episode_steps``), or at a failure criterion, of which there is one: Can's
+    reach, the object moved more than ``reach_moved`` m from its position at reset (``None``: none).
+    Nothing sends an episode back to M_0 within it: the paper's reset is the next episode."""
+    steps: int
+    reach_moved: float | None = None
+
+
+AUTHORS_EPISODE = {"lift": AuthorsEpisode(50), "stack": AuthorsEpisode(75), "nut": AuthorsEpisode(75),
+                   "can": AuthorsEpisode(100, 0.01)}
+"""The authors' episode of each task (their ``register_envs``' ``max_episode_steps`` and
+``_evaluate_task``'s ``task_failed``)."""
+
+
 def episode_budget(phases) -> int:
     """The steps an episode can take: the sum of its phases' horizons (``run_task_episode``
     with ``retry``; the baseline's episode horizon in ``study.run``)."""
     return int(sum(p.horizon for p in phases))
 
 
-def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, retry=False):
+def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, retry=False,
+                     authors: AuthorsEpisode | None = None):
     """One episode through the phase chain: switch to phase i+1 when phase i's goal holds;
     stop at robosuite's success, a phase horizon or a phase abort.  With ``retry``
     (``TaskSpec.retry``, the paper's section 4.2: a sub-task's failure criterion "resets the
     agent to the beginning of the task", M_0), a phase's horizon or abort sends the episode
     back to the first phase instead, until ``episode_budget(phases)`` steps in all (reason
     ``<phase>_budget``, the phase it ran out in) or a failure with no step since the last
-    reset (its own reason).  Returns (TaskSamples, success, steps, reason)."""
+    reset (its own reason).  With ``authors`` (``TaskSpec.authors_episode``), no horizon or
+    abort: stop at success, at ``authors.steps`` steps (``<phase>_limit``) or, in the first
+    phase, when the object moved more than ``authors.reach_moved`` from its start
+    (``<phase>_moved``).  Returns (TaskSamples, success, steps, reason)."""
+    if retry and authors is not None:
+        raise ConfigurationError("run_task_episode: retry and authors are two different episodes; choose one")
     env.reset(episode_seed)
     F = env.feature_vector()
-    i, t, ctx = 0, 0, {}
-    rows = {k: [] for k in ("F", "F2", "phase", "action", "success")}
+    i, t, ctx = 0, 0, dict[str, object]()
+    rows: dict[str, list] = {k: [] for k in ("F", "F2", "phase", "action", "success")}
     success, steps, reason = False, 0, "success"
-    budget, reset_at = episode_budget(phases), -1
+    budget, reset_at = (episode_budget(phases) if authors is None else authors.steps), -1
+    start, moved = np.array(F[OBJ], float), None if authors is None else authors.reach_moved
     phases[0].start(F, ctx)
     while True:
+        if i == 0 and moved is not None and np.linalg.norm(F[OBJ] - start) > moved:
+            reason = f"{phases[0].name}_moved"  # the authors check it before the reach's success
+            break
         while i < len(phases) - 1 and phases[i].goal(F, [False])[0]:
             i, t = i + 1, 0
             phases[i].start(F, ctx)
         ph = phases[i]
-        if retry and steps >= budget:
-            reason = f"{ph.name}_budget"
+        if (retry or authors is not None) and steps >= budget:
+            reason = f"{ph.name}_{'budget' if authors is None else 'limit'}"
             break
-        failed = (f"{ph.name}_horizon" if t >= ph.horizon else
+        failed = (None if authors is not None else f"{ph.name}_horizon" if t >= ph.horizon else
                   f"{ph.name}_abort" if ph.abort(F, ctx) else None)
         if failed is not None:
             if not retry or steps == reset_at:

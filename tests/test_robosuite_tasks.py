@@ -266,6 +266,120 @@ def test_retry_stops_at_a_failure_with_no_step_since_the_last_reset():
     assert (ok, n, why, len(s)) == (False, 0, "lift_abort", 0)
 
 
+def _authors(phases, choose, seed, authors, env=None):
+    from robosuite_bridge.tasks import run_task_episode as run
+
+    return run(env or FakeStack(), phases, choose, [seed, 0], authors=authors)
+
+
+def test_authors_episode_ends_only_at_success_or_the_time_limit(stack_data):
+    """TaskSpec.authors_episode (their evaluate(), docs round 46): a lift that rises without the cube
+    runs out no horizon of its own; the episode goes on in the lift, never back to reach, to the limit."""
+    from robosuite_bridge.tasks import AUTHORS_EPISODE, PhaseExplorer
+
+    phases = phases_for("stack")
+    ex = PhaseExplorer(stack_data, phases, 0.95, 0.0)
+    up_open = [phases[1].action_name(a) for a in range(phases[1].n_actions)].index("up1/open")
+    choose = lambda i, c: up_open if i == 1 else ex.act(i, c, None, 0.0)  # noqa: E731
+    s0, ok0, n0, why0 = _episode(phases, choose, 3, retry=False)
+    s1, ok1, n1, why1 = _authors(phases, choose, 3, AUTHORS_EPISODE["stack"])
+    assert not ok0 and why0 == "lift_horizon" and n0 < 75
+    assert (ok1, n1, why1, len(s1)) == (False, 75, "lift_limit", 75)
+    assert np.all(np.diff(s1.phase) >= 0)  # the sub-tasks switch one way
+    np.testing.assert_array_equal(s1.F[:n0], s0.F)
+
+
+def test_authors_episode_is_ours_up_to_its_first_failure_or_the_limit(stack_data):
+    """Deterministic policy and simulator: the two episodes agree step by step until ours fails or
+    the authors' limit comes; a success of ours within the limit is theirs in as many steps, and a
+    later one is theirs lost at the limit."""
+    from robosuite_bridge.tasks import AuthorsEpisode, PhaseExplorer
+
+    phases = phases_for("stack")
+    ex = PhaseExplorer(stack_data, phases, 0.95, 0.0)
+    seen = Counter()
+    for seed in range(8):
+        for limit, moved in ((75, None), (20, None), (75, 0.01)):  # the cube moves in lift and place, not reach
+            for lift_pick in (None, 2):  # the explorer's lift, or hold0/open for ever (a lift horizon)
+                choose = lambda i, c, a=lift_pick: a if (i == 1 and a is not None) else ex.act(i, c, None, 0.0)  # noqa: E731
+                s0, ok0, n0, why0 = _episode(phases, choose, seed, retry=False)
+                s1, ok1, n1, why1 = _authors(phases, choose, seed, AuthorsEpisode(limit, moved))
+                m = min(n0, limit)
+                np.testing.assert_array_equal(s1.F[:m], s0.F[:m])
+                np.testing.assert_array_equal(s1.action[:m], s0.action[:m])
+                assert n1 <= limit and (ok1 or (n1 == limit and why1.endswith("_limit")))
+                if ok0 and n0 <= limit:
+                    assert ok1 and n1 == n0
+                    seen["won"] += 1
+                elif ok0:
+                    assert not ok1 and why1.endswith("_limit")
+                    seen["late"] += 1
+                else:
+                    assert n1 >= m
+                    seen["lost"] += 1
+    assert set(seen) == {"won", "late", "lost"}  # every kind of episode was checked
+
+
+class _Pushed(FakeStack):
+    """The object slides 4 mm a step while nothing holds it (a hand pushing it)."""
+
+    def step(self, a):
+        super().step(a)
+        if not self.grasp:
+            self.obj = self.obj + np.array([0.004, 0.0, 0.0])
+
+
+def test_authors_reach_fails_when_the_object_moved_from_its_start():
+    """Can's one failure criterion (their pick_place_can.py): the object more than reach_moved m from
+    its position at reset, in reach: after 3 steps of 4 mm (1.2 cm), not after 2 (0.8 cm)."""
+    from robosuite_bridge.tasks import AUTHORS_EPISODE, AuthorsEpisode
+
+    phases = phases_for("stack")
+    assert AUTHORS_EPISODE["can"] == AuthorsEpisode(100, 0.01) and AUTHORS_EPISODE["stack"].reach_moved is None
+    s, ok, n, why = _authors(phases, lambda i, c: 0, 0, AuthorsEpisode(100, 0.01), env=_Pushed())
+    assert (ok, n, why) == (False, 3, "reach_moved")
+    s, ok, n, why = _authors(phases, lambda i, c: 0, 0, AuthorsEpisode(100), env=_Pushed())
+    assert n == 100 and why.endswith("_limit")
+
+
+def test_authors_episode_is_not_retry():
+    from robosuite_bridge.tasks import AUTHORS_EPISODE
+
+    with pytest.raises(ConfigurationError, match="two different episodes"):
+        run_task_episode(FakeStack(), phases_for("stack"), lambda i, c: 0, [0, 0], retry=True,
+                         authors=AUTHORS_EPISODE["stack"])
+    with pytest.raises(ConfigurationError, match="two different episodes"):
+        replace(TASKS["stack"], retry=True, authors_episode=True)
+    assert replace(TASKS["can"], authors_episode=True).authors == AUTHORS_EPISODE["can"] and TASKS["can"].authors is None
+
+
+def test_authors_episode_option_reaches_evaluation_episodes_only(tmp_path, monkeypatch):
+    import argparse
+
+    from robosuite_bridge import study
+    from robosuite_bridge.tasks import AUTHORS_EPISODE
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--authors-episode", "on"])) == {"authors_episode": True}
+    seen = []
+    real = study.run_task_episode
+    monkeypatch.setattr(study, "run_task_episode",
+                        lambda *a, **k: seen.append((k.get("record", True), k.get("authors"))) or real(*a, **k))
+    spec = study.replace(study.TASKS["stack"], authors_episode=True)
+    study.run("stack", "compositional", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
+    train = [a for rec, a in seen if rec]
+    evals = [a for rec, a in seen if not rec]
+    assert len(train) > 4 and train.count(None) == len(train)  # training episodes: ours
+    assert len(evals) == 4 and all(a == AUTHORS_EPISODE["stack"] for a in evals)  # 2 checkpoints x 2 episodes
+    seen.clear()
+    study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, spec=spec)
+    assert seen == [(False, AUTHORS_EPISODE["stack"])] * 2
+    assert (tmp_path / "stack" / "compositional" / "heldout_authorson.csv").exists()
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.run("stack", "baseline", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
+
+
 def test_pessimistic_models_lower_rare_pairs_most(stack_data):
     phases = phases_for("stack")
     plain, pess = build_task_models(stack_data, phases), build_task_models(stack_data, phases, pessimism=Pessimism(1.0))
