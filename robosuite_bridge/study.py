@@ -59,7 +59,8 @@ from .tasks import (
 )
 
 FIELDS = ("task", "method", "seed", "train_steps", "sampled_steps", "episodes", "success_rate", "eval_episodes",
-          "eval_steps", "fallback_steps", "outcomes", "forward_moving", "wall_s", "placements", "episode_outcomes")
+          "eval_steps", "fallback_steps", "outcomes", "forward_moving", "wall_s", "placements", "episode_outcomes",
+          "episode_steps")
 
 ANCHOR_RUNS = {
     "lift": {"compositional": "CompLift-v1", "baseline": "BaselineCompLift-v1"},
@@ -459,25 +460,29 @@ def evaluate(env, phases, data, sources, seed, n_eps, gamma, report=False, log=p
     if report:
         log(f"  forward-moving: {pol.forward_moving}")
         log(theorem3_text(pol))
-    r = run_episodes(lambda pl: run_task_episode(env, phases, choose, pl, record=False, retry=retry,
-                                                     authors=authors)[1:], p0, p1, n_eps)
+    def episode(pl):
+        s, ok, n, why = run_task_episode(env, phases, choose, pl, retry=retry, authors=authors)
+        return ok, n, why, np.bincount(s.phase, minlength=len(phases))
+    r = run_episodes(episode, p0, p1, n_eps)
     return r | {"fallback_steps": nfb[0], "forward_moving": pol.forward_moving}
 
 
 def run_episodes(run, p0: int, p1: int, n_eps: int) -> dict:
-    """An evaluation row's episodes: ``run(placement) -> (ok, steps, outcome)`` on placements
-    ``[p0, p1 + j]``, j < ``n_eps``; the counts, and (since round 45) ``placements`` "p0,p1" with
-    ``episode_outcomes``, each episode's outcome in placement order, which ``final_placements``
-    pairs episode by episode."""
-    wins, steps, seq = 0, 0, []
+    """An evaluation row's episodes: ``run(placement) -> (ok, steps, outcome[, steps per phase])`` on
+    placements ``[p0, p1 + j]``, j < ``n_eps``; the counts, and (since round 45) ``placements`` "p0,p1"
+    with ``episode_outcomes``, each episode's outcome in placement order, which ``final_placements``
+    pairs episode by episode, and (since round 46) ``episode_steps``, each episode's steps in the same
+    order, split by phase (``25+9+41``) where ``run`` gives the split."""
+    wins, steps, seq, lengths = 0, 0, [], []
     for j in range(n_eps):
-        ok, st, why = run([p0, p1 + j])
+        ok, st, why, *split = run([p0, p1 + j])
         wins += ok
         steps += st
         seq.append(why)
+        lengths.append("+".join(str(int(k)) for k in split[0]) if split else str(st))
     return {"success_rate": wins / max(n_eps, 1), "eval_episodes": n_eps, "eval_steps": steps,
             "outcomes": ";".join(f"{k}={v}" for k, v in sorted(Counter(seq).items())),
-            "placements": f"{p0},{p1}", "episode_outcomes": " ".join(seq)}
+            "placements": f"{p0},{p1}", "episode_outcomes": " ".join(seq), "episode_steps": " ".join(lengths)}
 
 
 def mono_chooser(est, Q, gamma):

@@ -365,7 +365,7 @@ def test_authors_episode_option_reaches_evaluation_episodes_only(tmp_path, monke
     seen = []
     real = study.run_task_episode
     monkeypatch.setattr(study, "run_task_episode",
-                        lambda *a, **k: seen.append((k.get("record", True), k.get("authors"))) or real(*a, **k))
+                        lambda *a, **k: seen.append(("episode" in k, k.get("authors"))) or real(*a, **k))
     spec = study.replace(study.TASKS["stack"], authors_episode=True)
     study.run("stack", "compositional", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
     train = [a for rec, a in seen if rec]
@@ -1125,6 +1125,24 @@ def test_run_episodes_records_each_outcome_in_placement_order():
     assert seen == [[4, 30 + j] for j in range(5)]
     assert r["episode_outcomes"] == "success kind1 kind2 success kind1" and r["placements"] == "4,30"
     assert (r["success_rate"], r["eval_episodes"], r["eval_steps"], r["outcomes"]) == (0.4, 5, 54, "kind1=2;kind2=1;success=2")
+    assert r["episode_steps"] == "10 11 12 10 11"
+    split = study.run_episodes(lambda pl: (*run(pl), np.array([3, pl[1] % 3, 7])), 4, 30, 3)
+    assert split["episode_steps"] == "3+0+7 3+1+7 3+2+7" and split["episode_outcomes"] == "success kind1 kind2"
+
+
+def test_evaluation_rows_record_each_episodes_steps_by_phase(stack_data):
+    """evaluate's episode_steps: per episode, its steps in each phase, summing to its steps."""
+    from robosuite_bridge import study
+
+    phases = phases_for("stack")
+    r = study.evaluate(FakeStack(), phases, stack_data, {}, 0, 4, 0.95)
+    split = [[int(k) for k in e.split("+")] for e in r["episode_steps"].split()]
+    assert len(split) == 4 and all(len(e) == 3 for e in split) and sum(map(sum, split)) == r["eval_steps"]
+    assert any(e[2] > 0 for e in split)  # some episode reached place
+    choose, _ = study.greedy_chooser(phases, stack_data, {}, 0.95, None)
+    for j, e in enumerate(split):  # the same episodes, run again: their steps in reach, lift, place
+        s, *_ = run_task_episode(FakeStack(), phases, choose, [0, 1_000_000 + j])
+        assert e == np.bincount(s.phase, minlength=3).tolist()
 
 
 def test_paired_finals_pair_recorded_episodes_placement_by_placement(tmp_path):
