@@ -239,23 +239,32 @@ def test_retry_never_loses_an_episode_it_would_have_won(stack_data):
     assert won and lost  # both kinds of episode were checked
 
 
-def test_retry_option_reaches_every_training_and_evaluation_episode(tmp_path, monkeypatch):
+def _option_and_episodes(monkeypatch, argv, key):
+    """``argv``'s phase options parsed, and a list that records each ``study.run_task_episode`` call as
+    (a training episode?, its keyword ``key``) from then on."""
     import argparse
 
     from robosuite_bridge import study
 
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
-    assert study.phase_overrides(ap.parse_args(["--retry", "on"])) == {"retry": True}
-    seen = []
+    seen: list = []
     real = study.run_task_episode
-    monkeypatch.setattr(study, "run_task_episode", lambda *a, **k: seen.append(k["retry"]) or real(*a, **k))
+    monkeypatch.setattr(study, "run_task_episode", lambda *a, **k: seen.append(("episode" in k, k.get(key))) or real(*a, **k))
+    return study.phase_overrides(ap.parse_args(argv)), seen
+
+
+def test_retry_option_reaches_every_training_and_evaluation_episode(tmp_path, monkeypatch):
+    from robosuite_bridge import study
+
+    overrides, seen = _option_and_episodes(monkeypatch, ["--retry", "on"], "retry")
+    assert overrides == {"retry": True}
     spec = study.replace(study.TASKS["stack"], retry=True)
     study.run("stack", "compositional", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
-    assert len(seen) > 4 and all(seen)
+    assert len(seen) > 4 and all(r for _, r in seen) and {t for t, _ in seen} == {True, False}
     seen.clear()
     study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, spec=spec)
-    assert seen == [True, True]
+    assert seen == [(False, True)] * 2
 
 
 def test_retry_stops_at_a_failure_with_no_step_since_the_last_reset():
@@ -354,22 +363,15 @@ def test_authors_episode_is_not_retry():
 
 
 def test_authors_episode_option_reaches_evaluation_episodes_only(tmp_path, monkeypatch):
-    import argparse
-
     from robosuite_bridge import study
     from robosuite_bridge.tasks import AUTHORS_EPISODE
 
-    ap = argparse.ArgumentParser()
-    study.add_phase_options(ap)
-    assert study.phase_overrides(ap.parse_args(["--authors-episode", "on"])) == {"authors_episode": True}
-    seen = []
-    real = study.run_task_episode
-    monkeypatch.setattr(study, "run_task_episode",
-                        lambda *a, **k: seen.append(("episode" in k, k.get("authors"))) or real(*a, **k))
+    overrides, seen = _option_and_episodes(monkeypatch, ["--authors-episode", "on"], "authors")
+    assert overrides == {"authors_episode": True}
     spec = study.replace(study.TASKS["stack"], authors_episode=True)
     study.run("stack", "compositional", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
-    train = [a for rec, a in seen if rec]
-    evals = [a for rec, a in seen if not rec]
+    train = [a for t, a in seen if t]
+    evals = [a for t, a in seen if not t]
     assert len(train) > 4 and train.count(None) == len(train)  # training episodes: ours
     assert len(evals) == 4 and all(a == AUTHORS_EPISODE["stack"] for a in evals)  # 2 checkpoints x 2 episodes
     seen.clear()
