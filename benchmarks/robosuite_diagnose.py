@@ -38,6 +38,13 @@
     python benchmarks/robosuite_diagnose.py pairs --out DIR --task can --method recycle --seed 1 \
         --phase 0 --pairs 603:-z*1,604:-z*1 [--xy 0,0.004,0.007,0.01,0.02] [--source lift]
 
+    # the authors' Can reach failure in the training samples: the reach phases (the first phase) after a step of which the object
+    # lay more than --dist m from its start; at that step the hand's offset to it and the action sent
+    python benchmarks/robosuite_diagnose.py pushed --out DIR --task can --seeds 5 --seed0 35 [--dist 0.01]
+    # where the final models' recorded evaluation episodes spent their steps, by phase, per task, method and outcome
+    # (CSV globs, as robosuite_study.py --paired reads them: heldout*.csv every row, a curve.csv its last checkpoint)
+    python benchmarks/robosuite_diagnose.py steps --csv "DIR*/*/*/heldout*.csv"
+
     # how the training episodes begun after --after steps ended, explore and exploit apart
     # (success, or the phase they failed in), per seed and pooled
     python benchmarks/robosuite_diagnose.py outcomes --out DIR --task can --method recycle --seeds 15 --after 30000
@@ -55,14 +62,17 @@
     python benchmarks/robosuite_diagnose.py moves --out DIR --task can --seeds 5 --seed0 25 --phase 3 \
         --action +y*1 --rows z=0.85,0.9,0.94,0.98,1.05 --cols y=0.15,0.2,0.24,0.27,0.3
 
-``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``motion``, ``values`` and ``moves`` read samples only (no simulator); ``trace``, ``drop``,
+``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``motion``, ``values``, ``moves`` and ``pushed`` read samples
+only, ``steps`` the study's CSVs (no simulator); ``trace``, ``drop``,
 ``grasp`` and ``descend`` run robosuite.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 import sys
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
@@ -83,6 +93,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     motion_dependence,
     motion_rises,
     object_moves,
+    object_pushed,
     pair_outcomes,
     raised_and_held,
     release_ends,
@@ -95,16 +106,18 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     trace_failures,
     training_outcomes,
 )
+from robosuite_bridge.discretize import HAND  # noqa: E402
 from robosuite_bridge.study import (  # noqa: E402
     add_phase_options,
     first_steps,
     greedy_chooser,
     lift_samples_for,
     phase_overrides,
+    phase_steps,
     sources_for,
     theorem3_text,
 )
-from robosuite_bridge.tasks import TASKS, LiftPhase, TaskSamples, phases_for  # noqa: E402
+from robosuite_bridge.tasks import OBJ, TASKS, LiftPhase, TaskSamples, phases_for  # noqa: E402
 
 
 def _outcome_text(kind: str, c: dict) -> str:
@@ -116,7 +129,7 @@ def _outcome_text(kind: str, c: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
-                                     "outcomes", "motion", "values", "moves"))
+                                     "outcomes", "motion", "values", "moves", "pushed", "steps"))
     ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -173,7 +186,19 @@ def main(argv=None) -> int:
     ap.add_argument("--action", default=None, metavar="NAME", help="moves: an action of --phase by name (+y*1)")
     ap.add_argument("--source", choices=("own", "lift"), default="own",
                     help="pairs: the run's own samples, or the Lift samples it recycles (binned by its cells)")
+    ap.add_argument("--dist", type=float, default=0.01, help="pushed: the object's distance from its start (m)")
+    ap.add_argument("--csv", default=None, metavar="GLOB,...", help="steps: comma-separated globs of the study's CSVs")
     a = ap.parse_args(argv)
+    if a.what == "steps":
+        paths = [p for g in (a.csv or "").split(",") if g for p in sorted(glob.glob(g))]
+        if not paths:
+            ap.error(f"steps needs --csv, globs that match the study's CSVs, got {a.csv!r}")
+        for r in phase_steps(paths):
+            names = TASKS[r["task"]].phases
+            print(f"{r['task']}/{r['method']} {r['outcome']}: n={r['n']} median " +
+                  " + ".join(f"{n} {v:g}" for n, v in zip(names, r["median"])) +
+                  f" (total {r['total'][0]:g}), max " + " + ".join(str(v) for v in r["max"]) + f" (total {r['total'][1]})")
+        return 0
     if a.what in ("drop", "grasp", "descend"):
         return {"drop": drop, "grasp": grasp, "descend": descend}[a.what](a)
     if a.out is None:
@@ -270,6 +295,28 @@ def main(argv=None) -> int:
         for r in object_moves(data, i, P.moves[names[a.action]], names[a.action], *bins):
             print(f"  {rq} [{r[rq][0]:g}, {r[rq][1]:g}) {cq} [{r[cq][0]:g}, {r[cq][1]:g}): n={r['n']:5d} "
                   f"median {1000 * r['median']:5.1f} mm")
+        return 0
+    if a.what == "pushed":
+        if not 0 < a.dist < 1:
+            ap.error(f"--dist is a distance in (0, 1) m, got {a.dist!r}")
+        pooled = [0, 0]
+        offs, sent = [], Counter()
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            d = samples(seed)
+            r = object_pushed(d, 0, a.dist)
+            pooled[0] += r["phases"]
+            pooled[1] += r["pushed"]
+            offs.append(d.F[r["rows"]][:, HAND] - d.F[r["rows"]][:, OBJ])
+            sent.update(phases[0].action_name(int(k)) for k in d.action[r["rows"]])
+            print(f"{a.task}/{a.method} seed {seed}: {r['pushed']} of {r['phases']} {phases[0].name} phases moved the object "
+                  f"more than {a.dist:g} m")
+        off = np.concatenate(offs)
+        print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}: {pooled[1]} of {pooled[0]} {phases[0].name} phases")
+        if len(off):
+            q = lambda x: ", ".join(f"{1000 * v:.0f}" for v in np.percentile(x, [25, 50, 75]))  # noqa: E731
+            print(f"  at the first such step, the hand's xy distance from the object's axis (quartiles, mm) "
+                  f"{q(np.hypot(off[:, 0], off[:, 1]))}, its height over the grasp point {q(off[:, 2])}")
+            print("  actions: " + ", ".join(f"{n} {k}" for n, k in sent.most_common(6)))
         return 0
     if a.what == "outcomes":
         pooled: dict = {}

@@ -26,7 +26,7 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["cell_values", "finger_motion", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "object_moves", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
+__all__ = ["cell_values", "finger_motion", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "object_moves", "object_pushed", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
            "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures", "training_outcomes"]
 
 
@@ -126,6 +126,23 @@ def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: 
         out[kind] = {"episodes": int(m.sum()), "success": int((m & won).sum()),
                      **{ph.name: int(n) for ph, n in zip(phases, failed)}}
     return out
+
+
+def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01) -> dict:
+    """The authors' Can reach failure (``tasks.AUTHORS_EPISODE``; docs, round 46) in a run's training
+    samples: of the episodes that ran phase ``i``, those with a step of it after which the object lay
+    more than ``dist`` m from its position at the episode's first step.  ``{"phases", "pushed", "rows"}``,
+    rows: each pushed episode's first such sample (its index in ``data``)."""
+    ep = data.episode
+    if len(ep) and np.any(np.diff(ep) < 0):
+        raise ConfigurationError("object_pushed needs the samples in episode order (a run's samples.npz)")
+    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+    start = np.repeat(first, np.diff(np.append(first, len(ep))))  # each sample's episode's first sample
+    inside = data.phase == i
+    far = inside & (np.linalg.norm(data.F2[:, OBJ] - data.F[start][:, OBJ], axis=1) > dist)
+    rows = np.flatnonzero(far)
+    _, once = np.unique(ep[rows], return_index=True)
+    return {"phases": int(len(np.unique(ep[inside]))), "pushed": int(len(once)), "rows": rows[once]}
 
 
 MOTIONS = ("closing", "still", "opening")

@@ -813,6 +813,34 @@ def final_placements(paths) -> dict[tuple, dict[tuple[int, int], str]]:
     return {k: v for k, v in out.items() if k not in unrecorded}
 
 
+def phase_steps(paths) -> list[dict]:
+    """Where the final models' recorded episodes (``episode_steps``, since round 46) spent their steps:
+    per (task, method, outcome) over the rows of ``_final_rows(paths)`` that record them, ``n`` and
+    each phase's median and max steps (``median``, ``max``: tuples in phase order), and the episodes'
+    median and max ``total``.  An episode whose split is not its row's phase count is an error naming it."""
+    groups: dict[tuple, list[list[int]]] = {}
+    for where, r in _final_rows(paths):
+        split = (r.get("episode_steps") or "").split()
+        if not split:
+            continue
+        seq = r["episode_outcomes"].split()
+        if len(seq) != len(split):
+            raise ConfigurationError(f"{where}: {len(split)} episode steps for its {len(seq)} episode outcomes")
+        n_ph = len(TASKS[r["task"]].phases)
+        for why, e in zip(seq, split):
+            steps = [int(k) for k in e.split("+")]
+            if len(steps) != n_ph:
+                raise ConfigurationError(f"{where}: episode steps {e!r} are not split by {r['task']}'s {n_ph} phases")
+            groups.setdefault((r["task"], r["method"], why), []).append(steps)
+    out = []
+    for (task, method, why), eps in sorted(groups.items()):
+        x = np.asarray(eps)
+        out.append({"task": task, "method": method, "outcome": why, "n": len(x),
+                    "median": tuple(float(v) for v in np.median(x, axis=0)), "max": tuple(int(v) for v in x.max(axis=0)),
+                    "total": (float(np.median(x.sum(axis=1))), int(x.sum(axis=1).max()))})
+    return out
+
+
 def mcnemar(a_only: int, b_only: int) -> float:
     """The exact McNemar test's two-sided p: of the episodes one arm won and the other lost on
     the same placement, B's share against 1/2 (binomial); 1 when there are none."""

@@ -2621,3 +2621,81 @@ def test_reuse_needs_lift_samples_that_reach_the_tasks_raised(stack_data):
     for bad in (0.0, -0.1, 0.5, True):
         with pytest.raises(ConfigurationError, match="raise_height"):
             replace(TASKS["lift"], raise_height=bad)
+
+
+def test_object_pushed_counts_the_reach_phases_that_moved_the_object_from_its_start(tmp_path, capsys):
+    """``diagnose.object_pushed`` (``robosuite_diagnose.py pushed``, the authors' Can reach failure):
+    an episode counts once, at its first reach sample that leaves the object more than ``dist`` from
+    where the episode began; later phases and other episodes' starts do not count."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import object_pushed
+    from robosuite_bridge.tasks import OBJ
+
+    # episode 0: reach pushes 6 mm a step (out of 1 cm after its 2nd step); 1: reach still, lift moves it;
+    # 2: starts 5 cm from episode 1's object and stays (its own start counts); 3: no reach sample (lift: all but 2)
+    eps = [(np.array([0, 0, 0, 1]), 0.006, 0.0), (np.array([0, 0, 1, 1]), 0.0, 0.05),
+           (np.array([0, 0]), 0.0, 0.0), (np.array([1, 1]), 0.02, 0.02)]
+    F, F2, ph, ep = [], [], [], []
+    for k, (p, reach_push, lift_push) in enumerate(eps):
+        o = np.array([0.05 * k, 0.0, 0.82])
+        for q in p:
+            f = np.zeros(N_TASK_FEAT)
+            f[OBJ] = o
+            f[0:3] = o + [0.03, 0.0, 0.01]
+            o = o + [reach_push if q == 0 else lift_push, 0.0, 0.0]
+            f2 = f.copy()
+            f2[OBJ] = o
+            F.append(f), F2.append(f2), ph.append(q), ep.append(k)
+    n = len(ph)
+    d = TaskSamples(np.array(F), np.array(F2), np.array(ph, np.int8), np.zeros(n, np.int16), np.zeros(n, bool),
+                    np.array(ep, np.int64))
+    r = object_pushed(d, 0, 0.01)
+    assert (r["phases"], r["pushed"], r["rows"].tolist()) == (3, 1, [1])
+    assert object_pushed(d, 0, 0.02)["pushed"] == 0 and object_pushed(d, 1, 0.01)["pushed"] == 3
+    with pytest.raises(ConfigurationError, match="episode order"):
+        object_pushed(TaskSamples(d.F, d.F2, d.phase, d.action, d.success, d.episode[::-1].copy()))
+    run = tmp_path / "can" / "compositional" / "seed_0"
+    run.mkdir(parents=True)
+    d.save(run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["pushed", "--out", str(tmp_path), "--task", "can", "--seeds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "seed 0: 1 of 3 reach phases moved the object more than 0.01 m" in out
+    assert "xy distance from the object's axis (quartiles, mm) 30, 30, 30" in out
+
+
+def test_phase_steps_split_the_recorded_episodes_by_outcome_and_phase(tmp_path, capsys):
+    """``study.phase_steps`` (``robosuite_diagnose.py steps``): per task, method and outcome, the
+    median and max steps in each phase and in all; rows without ``episode_steps`` are left out, and a
+    split that is not the task's phases, or not one per episode, is an error naming the row."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge import study
+
+    def csv_of(path, rows):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        study._write(path, [{"task": "stack", "method": "compositional", "seed": s, "train_steps": 9000,
+                             "eval_episodes": len(o.split()), "outcomes": "", "placements": f"{s},0",
+                             "episode_outcomes": o, "episode_steps": e} for s, o, e in rows])
+        return str(path)
+
+    a = csv_of(tmp_path / "a/heldout.csv", [(1, "success success place_limit", "10+5+20 20+5+30 15+5+55"),
+                                            (2, "success", ""), (3, "success", "40+5+25")])
+    got = study.phase_steps([a])
+    assert got == [{"task": "stack", "method": "compositional", "outcome": "place_limit", "n": 1,
+                    "median": (15.0, 5.0, 55.0), "max": (15, 5, 55), "total": (75.0, 75)},
+                   {"task": "stack", "method": "compositional", "outcome": "success", "n": 3,
+                    "median": (20.0, 5.0, 25.0), "max": (40, 5, 30), "total": (55.0, 70)}]
+    with pytest.raises(ConfigurationError, match="not split by stack's 3 phases"):
+        study.phase_steps([csv_of(tmp_path / "b/heldout.csv", [(1, "success", "10+5")])])
+    with pytest.raises(ConfigurationError, match="2 episode steps for its 1 episode outcomes"):
+        study.phase_steps([csv_of(tmp_path / "c/heldout.csv", [(1, "success", "10+5+1 3+3+3")])])
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["steps", "--csv", a]) == 0
+    assert ("stack/compositional success: n=3 median reach 20 + lift 5 + place 25 (total 55), max 40 + 5 + 30 "
+            "(total 70)") in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["steps", "--csv", str(tmp_path / "none*.csv")])
