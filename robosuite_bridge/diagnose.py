@@ -20,6 +20,7 @@ from .tasks import (
     PhaseExplorer,
     PlaceDiscretizer,
     TaskSamples,
+    object_moved,
     phase_data,
     phase_estimate,
     run_task_episode,
@@ -136,10 +137,8 @@ def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01) -> dict:
     ep = data.episode
     if len(ep) and np.any(np.diff(ep) < 0):
         raise ConfigurationError("object_pushed needs the samples in episode order (a run's samples.npz)")
-    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
-    start = np.repeat(first, np.diff(np.append(first, len(ep))))  # each sample's episode's first sample
     inside = data.phase == i
-    far = inside & (np.linalg.norm(data.F2[:, OBJ] - data.F[start][:, OBJ], axis=1) > dist)
+    far = inside & (object_moved(data)[1] > dist)
     rows = np.flatnonzero(far)
     _, once = np.unique(ep[rows], return_index=True)
     return {"phases": int(len(np.unique(ep[inside]))), "pushed": int(len(once)), "rows": rows[once]}

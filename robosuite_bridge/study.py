@@ -154,6 +154,8 @@ PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
+    ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
+     "position (the authors' Can failure, 0.01): episodes end there, reach's model has a failure cell (default 0: off)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-y", "place_y", bin_edges, "E1,E2", "place's y edges (offsets from the goal, m; a leading minus "
      "needs --place-y=-0.3,...; default: its xy edges)"),
@@ -572,6 +574,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
+        ([f"moved{spec.reach_moved:g}"] if spec.reach_moved != d.reach_moved else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
          if spec.lift_close != d.lift_close else []) + \

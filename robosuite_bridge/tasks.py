@@ -113,6 +113,12 @@ class TaskSpec:
     over the can's centre rests with its palm on the can's top at dz -2 .. +10 mm, the 1 cm box's
     top at the top of that range, and where the palm meets bin 1's wall at 1.0-1.2 cm, above it
     (``robosuite_diagnose.py descend``; docs, round 28)."""
+    reach_moved: float = 0.0
+    """> 0: reach fails when the object lies more than this (m) from its reset position, the authors'
+    Can failure criterion (0.01; ``ReachPhase.fail_moved``): training and evaluation episodes end
+    there (``reach_moved``), and reach's model has an absorbing failure cell that those transitions
+    enter.  0: off, reach's model cannot see a push (round 46: 31% of Can's training reaches moved
+    the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
@@ -256,6 +262,11 @@ class TaskSpec:
             if "lift" not in self.phases:
                 raise ConfigurationError(f"task {self.name!r} has no lift phase for lift_hold_grip {self.lift_hold_grip!r}")
             phases_for(self)  # LiftPhase checks it is an edge of the object-height axis
+        if isinstance(self.reach_moved, bool) or not 0.0 <= self.reach_moved < 0.5 or (
+                self.reach_moved and (self.retry or self.phases[0] != "reach")):
+            raise ConfigurationError(f"task {self.name!r}: reach_moved is a distance in [0, 0.5) m that fails a first "
+                                     f"phase reach, not with retry; got {self.reach_moved!r} (phases "
+                                     f"{list(self.phases)}, retry {self.retry})")
         if self.authors_episode and self.retry:
             raise ConfigurationError(f"task {self.name!r}: authors_episode and retry are two different episodes "
                                      "(the authors' has no reset within it); choose one")
@@ -312,11 +323,22 @@ class _Phase:
     goal(F, succ) (bool per row: the phase is done), terminal_cells(), abort(F, ctx),
     executed(a, F, ctx) (the action sent and recorded for the chosen a), horizon,
     task_reward (the bonus its reward pays on its goal), done_cell (the absorbing cell that
-    successful transitions enter, or None), hold_yaw (``TaskEnv.step``'s yaw servo off)."""
+    successful transitions enter, or None), fail_cell (the absorbing cell that transitions
+    moving the object more than ``fail_moved`` from its reset position enter, or None: the
+    first phase only), hold_yaw (``TaskEnv.step``'s yaw servo off)."""
 
     horizon = 25
     done_cell: int | None = None
+    fail_cell: int | None = None
+    fail_moved: float | None = None
     hold_yaw = False
+
+    def terminal_cells(self) -> tuple:
+        raise NotImplementedError  # every phase names the cells its goal test holds in
+
+    def dead_cells(self) -> tuple:
+        """The cells the phase's model has no actions in: its terminal cells and its fail cell."""
+        return tuple(self.terminal_cells()) + (() if self.fail_cell is None else (self.fail_cell,))
 
     def abort(self, F, ctx) -> bool:
         return False
@@ -333,11 +355,26 @@ class ReachPhase(_Phase):
     d: ReachDiscretizer = field(default_factory=ReachDiscretizer)
     horizon: int = 60
     name: str = "reach"
+    fail_moved: float | None = None
+    """Not None (``TaskSpec.reach_moved``): the reach fails when the object lies more than this (m)
+    from its reset position, the authors' Can failure criterion: the episode ends (``reach_moved``,
+    ``run_task_episode``) and the model's transitions that moved it enter ``fail_cell``, absorbing
+    and worth 0, so the optimum pays for a push with the reached goal's value."""
 
     grid = property(lambda s: s.d.grid)
-    n_cells = property(lambda s: s.d.n_cells)
+    n_cells = property(lambda s: s.d.n_cells + (s.fail_moved is not None))
+    fail_cell = property(lambda s: None if s.fail_moved is None else s.d.n_cells)  # type: ignore[assignment]
     n_actions = property(lambda s: s.d.n_actions)
     task_reward = property(lambda s: s.d.task_reward)
+
+    def explore_prior(self):
+        """``loop.reach_prior`` of the discretizer, the fail cell (terminal) staying where it is."""
+        from .loop import reach_prior
+
+        kind, c2, rew = reach_prior(self.d)
+        if self.fail_cell is None:
+            return kind, c2, rew
+        return kind, np.vstack([c2, np.full((1, c2.shape[1]), self.fail_cell)]), np.vstack([rew, np.zeros((1, rew.shape[1]))])
 
     def cells(self, F):
         return self.d.cells(np.atleast_2d(F)[:, :12])
@@ -799,7 +836,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(over[p])
         elif p == "reach":
             out.append(ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(spec.reach_top), speed_edges=spec.reach_speed,
-                                                   include_stay=bool(spec.reach_speed))))
+                                                   include_stay=bool(spec.reach_speed)),
+                                  fail_moved=spec.reach_moved or None))
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
@@ -920,9 +958,23 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
     if ph.done_cell is not None:  # success is absorbing (the last phase)
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
+    if ph.fail_cell is not None:  # the object moved: the reach failed (absorbing, no goal bonus)
+        before, after = (d[m] > ph.fail_moved for d in object_moved(data))
+        c, c2 = np.where(before, ph.fail_cell, c), np.where(after, ph.fail_cell, c2)
+        r = np.where(after, r - ph.task_reward * ph.goal(F2), r)
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
-                    exclude_cells=ph.terminal_cells(), pessimism=pessimism.reward_for(ph.name),
+                    exclude_cells=ph.dead_cells(), pessimism=pessimism.reward_for(ph.name),
                     stay=pessimism.stay_for(ph.name))
+
+
+def object_moved(data: TaskSamples) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the object's distance (m) from its position at its episode's first sample (the
+    reset), before and after the step: the authors' Can reach failure (``AUTHORS_EPISODE``,
+    ``ReachPhase.fail_moved``).  A new episode starts wherever the episode index changes."""
+    ep = data.episode
+    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+    o = data.F[np.repeat(first, np.diff(np.append(first, len(ep))))][:, OBJ]
+    return np.linalg.norm(data.F[:, OBJ] - o, axis=1), np.linalg.norm(data.F2[:, OBJ] - o, axis=1)
 
 
 def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:
@@ -1111,7 +1163,7 @@ class PhaseExplorer:
         """``warm``: the previous episode's explorer; its values start value iteration
         (recycling, as ``catmdp.recycle``: the same fixed point; measured on Can's 29k
         samples, 0.32 s -> 0.14 s, identical greedy actions)."""
-        from .loop import explore_q, reach_prior
+        from .loop import explore_q
 
         self.phases, self.epsilon = phases, epsilon
         self.random = [ph.random_actions() if hasattr(ph, "random_actions") else None for ph in phases]
@@ -1125,7 +1177,7 @@ class PhaseExplorer:
         for i, ph in enumerate(phases):
             src = sources.get(i)
             if isinstance(ph, ReachPhase):
-                prior = reach_prior(ph.d)
+                prior = ph.explore_prior()
             elif nominal and hasattr(ph, "nominal_prior"):
                 prior = ph.nominal_prior()
             else:
@@ -1133,7 +1185,7 @@ class PhaseExplorer:
 
             def q_of(d, Q0, i=i, ph=ph, prior=prior):
                 V0 = None if Q0 is None else Q0.max(axis=1)
-                return explore_q(phase_estimate(d, i, ph), prior, ph.terminal_cells(), gamma, V0=V0,
+                return explore_q(phase_estimate(d, i, ph), prior, ph.dead_cells(), gamma, V0=V0,
                                  blocked=self.blocked[i])
             ordered = isinstance(src, tuple) and src[0] == "order"
             self.q.append(q_of(data if ordered else phase_data(data, src, i, ph), None if warm is None else warm.q[i]))
@@ -1197,7 +1249,8 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, 
     reset (its own reason).  With ``authors`` (``TaskSpec.authors_episode``), no horizon or
     abort: stop at success, at ``authors.steps`` steps (``<phase>_limit``) or, in the first
     phase, when the object moved more than ``authors.reach_moved`` from its start
-    (``<phase>_moved``).  Returns (TaskSamples, success, steps, reason)."""
+    (``<phase>_moved``); without ``authors``, the first phase's ``fail_moved`` is that test,
+    before its horizon, abort and goal.  Returns (TaskSamples, success, steps, reason)."""
     if retry and authors is not None:
         raise ConfigurationError("run_task_episode: retry and authors are two different episodes; choose one")
     env.reset(episode_seed)
@@ -1206,7 +1259,7 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, 
     rows: dict[str, list] = {k: [] for k in ("F", "F2", "phase", "action", "success")}
     success, steps, reason = False, 0, "success"
     budget, reset_at = (episode_budget(phases) if authors is None else authors.steps), -1
-    start, moved = np.array(F[OBJ], float), None if authors is None else authors.reach_moved
+    start, moved = np.array(F[OBJ], float), phases[0].fail_moved if authors is None else authors.reach_moved
     phases[0].start(F, ctx)
     while True:
         if i == 0 and moved is not None and np.linalg.norm(F[OBJ] - start) > moved:

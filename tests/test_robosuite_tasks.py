@@ -191,10 +191,10 @@ def test_stack_models_check_compose_and_satisfy_theorem3_report(stack_data):
         assert t.shape == (M.n_states,)
 
 
-def _episode(phases, choose, seed, retry):
+def _episode(phases, choose, seed, retry, env=None):
     from robosuite_bridge.tasks import run_task_episode as run
 
-    return run(FakeStack(), phases, choose, [seed, 0], retry=retry)
+    return run(env or FakeStack(), phases, choose, [seed, 0], retry=retry)
 
 
 def test_retry_sends_a_failed_phase_back_to_reach_within_the_budget(stack_data):
@@ -349,6 +349,95 @@ def test_authors_reach_fails_when_the_object_moved_from_its_start():
     assert (ok, n, why) == (False, 3, "reach_moved")
     s, ok, n, why = _authors(phases, lambda i, c: 0, 0, AuthorsEpisode(100), env=_Pushed())
     assert n == 100 and why.endswith("_limit")
+
+
+def test_reach_moved_ends_our_episode_where_the_authors_reach_fails():
+    """TaskSpec.reach_moved (the authors' Can failure in training and in our evaluation): the episode
+    ends when the object lies more than reach_moved from its reset position, at the step the authors'
+    episode ends; off, the reach goes on pushing."""
+    from robosuite_bridge.tasks import AuthorsEpisode
+
+    phases = phases_for(replace(TASKS["stack"], reach_moved=0.01))
+    assert phases[0].fail_moved == 0.01 and phases_for("stack")[0].fail_moved is None
+    _, ok, n, why = _episode(phases, lambda i, c: 0, 0, retry=False, env=_Pushed())
+    assert (ok, n, why) == (False, 3, "reach_moved")
+    assert _authors(phases, lambda i, c: 0, 0, AuthorsEpisode(100, 0.01), env=_Pushed())[2:] == (3, "reach_moved")
+    assert _episode(phases_for("stack"), lambda i, c: 0, 0, retry=False, env=_Pushed())[3] == "reach_horizon"
+
+
+def _reach_samples():
+    """Reach samples from one cell c (the hand 5 cm above the object at its reset position): episode 0,
+    action 4 pushes the object 2 cm and stops 3 cm above it, then action 0 from there; episode 1,
+    action 5 to that same offset with the object where it was; episode 2, action 6 pushes it and ends
+    in the reached box (the goal)."""
+    rows = []
+    for ep, a, push, dz in ((0, 4, 0.02, 0.03), (1, 5, 0.0, 0.03), (2, 6, 0.02, 0.0)):
+        f = np.zeros(N_TASK_FEAT)
+        f[3:6] = (0.0, 0.0, TABLE + 0.02)
+        f[0:3] = f[3:6] + (0.0, 0.0, 0.05)
+        f2 = f.copy()
+        f2[3:6] = f[3:6] + (push, 0.0, 0.0)
+        f2[0:3] = f2[3:6] + (0.0, 0.0, dz)
+        rows.append((f, f2, ep, a))
+        if ep == 0:
+            rows.append((f2, f2 + np.r_[0.0, 0.0, -0.01, np.zeros(N_TASK_FEAT - 3)], ep, 0))
+    F, F2, ep, a = zip(*rows)
+    n = len(rows)
+    return TaskSamples(np.array(F), np.array(F2), np.zeros(n, np.int8), np.array(a, np.int16), np.zeros(n, bool),
+                       np.array(ep, np.int64))
+
+
+def test_reach_moved_sends_a_push_to_the_fail_cell_and_the_optimum_around_it():
+    """With reach_moved, a transition that moved the object enters reach's absorbing fail cell (no
+    goal bonus, no actions, nothing sampled from it), so the model values the clean action above the
+    push; without it the push and the clean action are the same transition."""
+    from robosuite_bridge.loop import explore_q
+    from robosuite_bridge.tasks import phase_estimate
+
+    on, off = phases_for(replace(TASKS["stack"], reach_moved=0.01))[0], phases_for("stack")[0]
+    assert (on.n_cells, on.fail_cell, off.fail_cell) == (off.n_cells + 1, off.n_cells, None)
+    assert on.dead_cells() == (on.d.goal_cell, on.fail_cell) and off.dead_cells() == (off.d.goal_cell,)
+    data = _reach_samples()
+    c, c2 = (int(x) for x in on.cells(data.F[:2]))
+    e_on, e_off = phase_estimate(data, 0, on), phase_estimate(data, 0, off)
+    assert sorted(e_on.pairs.tolist()) == [[c, 4], [c, 5], [c, 6]]  # the step after the push: from the fail cell
+    assert sorted(e_off.pairs.tolist()) == sorted([[c, 4], [c, 5], [c, 6], [c2, 0]])
+    T = {int(a): t for (_, a), t in zip(e_on.pairs, e_on.to_mdp().T.toarray())}
+    assert T[4][on.fail_cell] == T[6][on.fail_cell] == 1 and T[5][c2] == 1
+    r_on, r_off = ({int(a): r for (x, a), r in zip(e.pairs, e.R_float) if x == c} for e in (e_on, e_off))
+    assert r_on[4] == pytest.approx(r_on[5]) == pytest.approx(r_off[4]) == pytest.approx(0.02)
+    assert r_on[6] == pytest.approx(0.05) and r_off[6] == pytest.approx(10.05)  # a push earns no goal bonus
+    q_on = explore_q(e_on, on.explore_prior(), on.dead_cells(), 0.95)
+    q_off = explore_q(e_off, off.explore_prior(), off.dead_cells(), 0.95)
+    assert q_on.shape == (on.n_cells, on.n_actions) and not np.any(q_on[on.fail_cell])
+    assert q_on[c, 5] > q_on[c, 4] + 5 and q_off[c, 4] == pytest.approx(q_off[c, 5])
+
+
+def test_reach_moved_is_a_small_distance_of_a_first_reach_and_not_retry():
+    for bad in (-0.01, 0.5, True):
+        with pytest.raises(ConfigurationError, match="reach_moved"):
+            replace(TASKS["can"], reach_moved=bad)
+    with pytest.raises(ConfigurationError, match="not with retry"):
+        replace(TASKS["can"], reach_moved=0.01, retry=True)
+    assert TASKS["can"].reach_moved == 0.0
+
+
+def test_reach_moved_option_reaches_training_and_evaluation(tmp_path):
+    """``--reach-moved``: a run with it ends its training and evaluation episodes where the object was
+    pushed 1 cm (every reach of ``_Pushed`` pushes it, so none lasts beyond 3 steps)."""
+    import argparse
+
+    from robosuite_bridge import study
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--reach-moved", "0.01"])) == {"reach_moved": 0.01}
+    spec = replace(TASKS["stack"], reach_moved=0.01)
+    assert study.heldout_name("stack", replace(spec, authors_episode=True)) == "heldout_moved0.01_authorson.csv"
+    rows = study.run("stack", "compositional", 0, 60, tmp_path, 30, 2, env=_Pushed(), log=lambda *_: None, spec=spec)
+    d = TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz")
+    assert len(d) >= 60 and np.all(d.phase == 0) and np.bincount(d.episode).max() == 3
+    assert all(r["outcomes"] == "reach_moved=2" for r in rows)
 
 
 def test_authors_episode_is_not_retry():
