@@ -58,6 +58,7 @@ nav:
       - Round 44: rounds/round_44.md
       - Round 45: rounds/round_45.md
       - Round 46: rounds/round_46.md
+      - Round 47: rounds/round_47.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
