@@ -157,6 +157,20 @@ def reach_edges_z(top: float) -> tuple[float, ...]:
     return tuple(sorted({e for e in _Z if not 0.0 < e <= top} | {top}))
 
 
+def diagonal_moves(m: float) -> list[np.ndarray]:
+    """The four xy diagonals (+-m, +-m, 0): robosuite's OSC moves each axis as far as a one-axis
+    command of m does, so a carry takes max(|dx|, |dy|) steps instead of |dx| + |dy|."""
+    return [np.array([sx * m, sy * m, 0.0]) for sx in (1.0, -1.0) for sy in (1.0, -1.0)]
+
+
+def move_name(v) -> str:
+    """``+x*1``, ``+x-y*1`` (a diagonal) or ``stay`` for a hand displacement's first three components."""
+    axes = np.flatnonzero(np.asarray(v)[:3])
+    if not len(axes):
+        return "stay"
+    return "".join(f"{'+' if v[k] > 0 else '-'}{'xyz'[k]}" for k in axes) + f"*{abs(v[axes[0]]):g}"
+
+
 @dataclass(frozen=True)
 class ReachDiscretizer:
     """M_r: cells over the hand-cube offset d = p_r - p_o (m); actions move the hand.
@@ -183,6 +197,9 @@ class ReachDiscretizer:
     """Add the action 'stay' (zero displacement: the controller brakes)."""
     nominal_speed: float = 0.2
     """Prior (exploration only): speed after a step, m/s per unit command (measured 0.22)."""
+    diagonal: bool = False
+    """Add the four xy diagonals at the first magnitude (``diagonal_moves``), after the other
+    actions: one step moves x and y at once (``TaskSpec.diagonal``)."""
 
     @property
     def grid(self) -> Grid:
@@ -206,18 +223,14 @@ class ReachDiscretizer:
                     out.append(v)
         if self.include_stay:
             out.append(np.zeros(3))
-        return np.asarray(out)
+        return np.asarray(out + (diagonal_moves(self.magnitudes[0]) if self.diagonal else []))
 
     @property
     def n_actions(self) -> int:
         return len(self.moves)
 
     def action_name(self, a: int) -> str:
-        v = self.moves[a]
-        if not np.any(v):
-            return "stay"
-        axis = int(np.flatnonzero(v)[0])
-        return f"{'+' if v[axis] > 0 else '-'}{'xyz'[axis]}*{abs(v[axis]):g}"
+        return move_name(self.moves[a])
 
     def command(self, a: int) -> np.ndarray:
         """The 4-D robosuite action for discrete action a."""

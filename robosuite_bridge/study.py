@@ -147,6 +147,11 @@ def phase_values(text: str) -> tuple[tuple[str, float], ...]:
         raise ConfigurationError(f"expected PHASE=C,... (e.g. place=0.1), got {text!r}") from None
 
 
+def phase_names(text: str) -> tuple[str, ...]:
+    """An argparse ``type``: comma-separated phase names (``--diagonal reach,place``)."""
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
 PHASE_OPTIONS = (
     ("--raise-height", "raise_height", float, "DZ", "the lift's raised: the grasp point DZ m above the table "
      "column (default: the task's: Lift and Stack 0.04, Nut 0.08, Can 0.20); Lift run with Can's 0.20 gives the "
@@ -154,6 +159,8 @@ PHASE_OPTIONS = (
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
+    ("--diagonal", "diagonal", phase_names, "PHASE,PHASE", "the phases (reach, transport, place) whose actions "
+     "include the four xy diagonals, one step moving x and y at once (default none)"),
     ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
      "position (the authors' Can failure, 0.01): episodes end there, reach's model has a failure cell (default 0: off)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
@@ -575,6 +582,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
         ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
         ([f"moved{spec.reach_moved:g}"] if spec.reach_moved != d.reach_moved else []) + \
+        (["diag" + "-".join(spec.diagonal)] if spec.diagonal != d.diagonal else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
          if spec.lift_close != d.lift_close else []) + \

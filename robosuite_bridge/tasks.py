@@ -44,8 +44,10 @@ from .discretize import (
     LiftDiscretizer,
     ReachDiscretizer,
     W,
+    diagonal_moves,
     hand_object_xy,
     hand_speed,
+    move_name,
     reach_edges_z,
 )
 from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
@@ -113,6 +115,11 @@ class TaskSpec:
     over the can's centre rests with its palm on the can's top at dz -2 .. +10 mm, the 1 cm box's
     top at the top of that range, and where the palm meets bin 1's wall at 1.0-1.2 cm, above it
     (``robosuite_diagnose.py descend``; docs, round 28)."""
+    diagonal: tuple[str, ...] = ()
+    """The phases (of reach, transport, place) whose actions include the four xy diagonals at their
+    first magnitude (``discretize.diagonal_moves``), after their other actions: a carry then takes
+    max(|dx|, |dy|) steps, not |dx| + |dy|, against the authors' time limits (round 46: Nut's
+    successes took a median 66 of their 75 steps).  () : none, every move along one axis."""
     reach_moved: float = 0.0
     """> 0: reach fails when the object lies more than this (m) from its reset position, the authors'
     Can failure criterion (0.01; ``ReachPhase.fail_moved``): training and evaluation episodes end
@@ -262,6 +269,9 @@ class TaskSpec:
             if "lift" not in self.phases:
                 raise ConfigurationError(f"task {self.name!r} has no lift phase for lift_hold_grip {self.lift_hold_grip!r}")
             phases_for(self)  # LiftPhase checks it is an edge of the object-height axis
+        if bad := sorted(set(self.diagonal) - (set(self.phases) & {"reach", "transport", "place"})):
+            raise ConfigurationError(f"task {self.name!r}: diagonal names {bad}, not among its phases that move the "
+                                     f"hand in xy ({[p for p in self.phases if p != 'lift']})")
         if isinstance(self.reach_moved, bool) or not 0.0 <= self.reach_moved < 0.5 or (
                 self.reach_moved and (self.retry or self.phases[0] != "reach")):
             raise ConfigurationError(f"task {self.name!r}: reach_moved is a distance in [0, 0.5) m that fails a first "
@@ -548,11 +558,16 @@ def _moves(mags, gripper):
     return out
 
 
+def _diagonals(d, gripper) -> list[np.ndarray]:
+    """``discretize.diagonal_moves`` at discretizer d's first magnitude with the gripper command, if
+    ``d.diagonal`` (appended after d's other actions, which keep their indices), else none."""
+    return [np.r_[v, gripper] for v in diagonal_moves(d.magnitudes[0])] if d.diagonal else []
+
+
 def _move_name(v):
     if not np.any(v[:3]):
         return "open" if v[3] < 0 else "stay"
-    axis = int(np.flatnonzero(v[:3])[0])
-    return f"{'+' if v[axis] > 0 else '-'}{'xyz'[axis]}*{abs(v[axis]):g}"
+    return move_name(v)
 
 
 @dataclass(frozen=True)
@@ -566,6 +581,8 @@ class TransportDiscretizer(_Phase):
     edges_y: tuple[float, ...] = (-0.3, -0.2, -0.1, -0.03, 0.03)
     edges_z: tuple[float, ...] = (0.95, 1.0, 1.05, 1.1, 1.2)
     magnitudes: tuple[float, ...] = (1.0, 0.5)
+    diagonal: bool = False
+    """Add the xy diagonals (``_diagonals``; ``TaskSpec.diagonal``)."""
     cross_y: float = 0.03
     task_reward: float = 10.0
     drop_dist: float = 0.06
@@ -585,7 +602,7 @@ class TransportDiscretizer(_Phase):
 
     @property
     def moves(self):
-        return np.asarray(_moves(self.magnitudes, 1.0))
+        return np.asarray(_moves(self.magnitudes, 1.0) + _diagonals(self, 1.0))
 
     n_actions = property(lambda s: len(s.moves))
 
@@ -643,6 +660,8 @@ class PlaceDiscretizer(_Phase):
     edges_w: tuple[float, ...] = (0.075,)
     edges_cmd: tuple[float, ...] = (0.0,)
     magnitudes: tuple[float, ...] = (1.0, 0.3)
+    diagonal: bool = False
+    """Add the xy diagonals (``_diagonals``, after ``open``; ``TaskSpec.diagonal``)."""
     task_reward: float = 10.0
     fall_z: float = 0.02
     horizon: int = 30
@@ -662,7 +681,7 @@ class PlaceDiscretizer(_Phase):
 
     @property
     def moves(self):
-        return np.asarray(_moves(self.magnitudes, 1.0) + [np.array([0.0, 0.0, 0.0, -1.0])])
+        return np.asarray(_moves(self.magnitudes, 1.0) + [np.array([0.0, 0.0, 0.0, -1.0])] + _diagonals(self, 1.0))
 
     n_actions = property(lambda s: len(s.moves))
 
@@ -836,7 +855,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(over[p])
         elif p == "reach":
             out.append(ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(spec.reach_top), speed_edges=spec.reach_speed,
-                                                   include_stay=bool(spec.reach_speed)),
+                                                   include_stay=bool(spec.reach_speed),
+                                                   diagonal="reach" in spec.diagonal),
                                   fail_moved=spec.reach_moved or None))
         elif p == "lift":
             h = spec.raise_height
@@ -856,7 +876,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                  # A lift above Nut's 0.08 (Lift raised to Can's 0.20) gets Can's
                                  horizon=40 if spec.name == "can" or h > 0.08 else 25))
         elif p == "transport":
-            T = TransportDiscretizer(horizon=spec.transport_horizon)
+            T = TransportDiscretizer(horizon=spec.transport_horizon, diagonal="transport" in spec.diagonal)
             out.append(replace(T, edges_y=spec.transport_y) if spec.transport_y else T)
         elif p == "place":
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
@@ -867,7 +887,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                if spec.name == "can" else
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
-                               if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y))
+                               if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
+                               diagonal="place" in spec.diagonal))
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
     return tuple(out)

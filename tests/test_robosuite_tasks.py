@@ -440,6 +440,56 @@ def test_reach_moved_option_reaches_training_and_evaluation(tmp_path):
     assert all(r["outcomes"] == "reach_moved=2" for r in rows)
 
 
+def test_diagonal_moves_come_after_every_other_action_of_the_phases_named():
+    """TaskSpec.diagonal: reach, transport and place get the four xy diagonals at their first
+    magnitude, appended, so every other action keeps its index, name and command; the default and
+    the phases not named are unchanged."""
+    for task, named in (("nut", ("reach", "place")), ("can", ("transport",)), ("can", ("reach", "transport", "place"))):
+        base, diag = phases_for(task), phases_for(replace(TASKS[task], diagonal=named))
+        for b, d in zip(base, diag):
+            extra = 4 if b.name in named else 0
+            assert d.n_actions == b.n_actions + extra
+            for a in range(b.n_actions):
+                assert d.action_name(a) == b.action_name(a)
+                np.testing.assert_array_equal(d.command(a, np.zeros(N_TASK_FEAT), {}), b.command(a, np.zeros(N_TASK_FEAT), {}))
+            names = [d.action_name(a) for a in range(b.n_actions, d.n_actions)]
+            assert names == ([] if not extra else ["+x+y*1", "+x-y*1", "-x+y*1", "-x-y*1"])
+            for a in range(b.n_actions, d.n_actions):
+                cmd = d.command(a, np.zeros(N_TASK_FEAT), {})
+                assert np.all(np.abs(cmd[:2]) == 1.0) and cmd[2] == 0.0
+                assert len(cmd) == 4 and cmd[3] == (-1.0 if b.name == "reach" else 1.0)  # reach open, the carries closed
+    assert [phases_for("stack")[0].action_name(a) for a in (0, 5, 11)] == ["+x*1", "-z*1", "-z*0.3"]
+
+
+def test_diagonal_reach_prior_takes_the_diagonal_toward_an_object_off_in_x_and_y():
+    """The explorer's nominal prior knows a diagonal step closes an (x, y) offset faster than an axis step."""
+    from robosuite_bridge.loop import explore_q
+    from robosuite_bridge.tasks import phase_estimate
+
+    ph = phases_for(replace(TASKS["nut"], diagonal=("reach",)))[0]
+    f = np.zeros(N_TASK_FEAT)
+    f[3:6] = (0.0, 0.0, TABLE + 0.02)
+    f[0:3] = f[3:6] + (-0.07, -0.07, 0.0)
+    c = int(ph.cells(f)[0])
+    e = phase_estimate(TaskSamples.empty(), 0, ph)
+    q = explore_q(e, ph.explore_prior(), ph.dead_cells(), 0.95)
+    assert ph.action_name(int(np.argmax(q[c]))) == "+x+y*1"
+
+
+def test_diagonal_names_phases_that_move_the_hand_in_xy():
+    import argparse
+
+    from robosuite_bridge import study
+
+    for task, bad in (("nut", ("lift",)), ("nut", ("transport",)), ("stack", ("reach", "carry"))):
+        with pytest.raises(ConfigurationError, match="diagonal names"):
+            replace(TASKS[task], diagonal=bad)
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--diagonal", "reach,place"])) == {"diagonal": ("reach", "place")}
+    assert study.heldout_name("nut", replace(TASKS["nut"], diagonal=("reach", "place"))) == "heldout_diagreach-place.csv"
+
+
 def test_authors_episode_is_not_retry():
     from robosuite_bridge.tasks import AUTHORS_EPISODE
 
