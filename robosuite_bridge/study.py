@@ -323,9 +323,9 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     phases = phases_for(spec)
     sources, frozen = sources_for(method, task, lift, spec)
     settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
-    if method == "baseline" and spec.authors_episode:
-        raise ConfigurationError("--authors-episode runs the zig-zag's evaluation episodes (its phases), not the "
-                                 "baseline's")
+    if method == "baseline" and (spec.authors_episode or spec.reach_moved or spec.diagonal):
+        raise ConfigurationError("--authors-episode, --reach-moved and --diagonal change the zig-zag's episodes or "
+                                 "phases, not the baseline's monolithic MDP")
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
         raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "

@@ -517,8 +517,9 @@ def test_authors_episode_option_reaches_evaluation_episodes_only(tmp_path, monke
     study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, spec=spec)
     assert seen == [(False, AUTHORS_EPISODE["stack"])] * 2
     assert (tmp_path / "stack" / "compositional" / "heldout_authorson.csv").exists()
-    with pytest.raises(ConfigurationError, match="not the baseline"):
-        study.run("stack", "baseline", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=spec)
+    for bad in (spec, replace(TASKS["stack"], reach_moved=0.01), replace(TASKS["stack"], diagonal=("place",))):
+        with pytest.raises(ConfigurationError, match="not the baseline"):
+            study.run("stack", "baseline", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=bad)
 
 
 def test_pessimistic_models_lower_rare_pairs_most(stack_data):
