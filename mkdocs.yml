@@ -59,6 +59,7 @@ nav:
       - Round 45: rounds/round_45.md
       - Round 46: rounds/round_46.md
       - Round 47: rounds/round_47.md
+      - Round 48: rounds/round_48.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
