@@ -144,6 +144,8 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--placements", default=None, metavar="S,B", help="trace: [S, B + j] (default: the seed's own, S=seed, B=1000000)")
     ap.add_argument("--last", type=int, default=20)
+    ap.add_argument("--every", choices=("on", "off"), default="off",
+                    help="trace: print the successful episodes' last --last steps too (default: the failures' only)")
     ap.add_argument("--upto", type=int, default=None, metavar="STEPS",
                     help="release, trace, theorem3: the runs' models after their first STEPS training steps "
                          "(a checkpoint's model when STEPS is its step count) instead of their final ones")
@@ -355,7 +357,8 @@ def main(argv=None) -> int:
     env = TaskEnv(a.task, a.seed, spec)
     try:
         rows = trace_failures(env, phases, data, i, a.episodes, at,
-                              pessimism=spec.pessimism, last=a.last, sources=sources(a.seed), retry=spec.retry)
+                              pessimism=spec.pessimism, last=a.last, sources=sources(a.seed), retry=spec.retry,
+                              every=a.every == "on")
     finally:
         env.close()
     for r in rows:

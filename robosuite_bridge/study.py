@@ -164,6 +164,8 @@ PHASE_OPTIONS = (
     ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
      "position (the authors' Can failure, 0.01): episodes end there, reach's model has a failure cell (default 0: off)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
+    ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
+     "keeps the gripper opening (default: Nut on, Can and Stack off)"),
     ("--place-y", "place_y", bin_edges, "E1,E2", "place's y edges (offsets from the goal, m; a leading minus "
      "needs --place-y=-0.3,...; default: its xy edges)"),
     ("--pessimism-by", "eval_pessimism_by", phase_values, "PHASE=C", "the evaluation models' c in the phases "
@@ -323,9 +325,10 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     phases = phases_for(spec)
     sources, frozen = sources_for(method, task, lift, spec)
     settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
-    if method == "baseline" and (spec.authors_episode or spec.reach_moved or spec.diagonal):
-        raise ConfigurationError("--authors-episode, --reach-moved and --diagonal change the zig-zag's episodes or "
-                                 "phases, not the baseline's monolithic MDP")
+    if method == "baseline" and (spec.authors_episode or spec.reach_moved or spec.diagonal
+                                 or spec.place_commit != TASKS[task].place_commit):
+        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal and --place-commit change the zig-zag's "
+                                 "episodes or phases, not the baseline's monolithic MDP")
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
         raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "
@@ -583,6 +586,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
         ([f"moved{spec.reach_moved:g}"] if spec.reach_moved != d.reach_moved else []) + \
         (["diag" + "-".join(spec.diagonal)] if spec.diagonal != d.diagonal else []) + \
+        (["commit" + ("on" if spec.place_commit else "off")] if spec.place_commit != d.place_commit else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
          if spec.lift_close != d.lift_close else []) + \

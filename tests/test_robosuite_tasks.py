@@ -476,6 +476,44 @@ def test_diagonal_reach_prior_takes_the_diagonal_toward_an_object_off_in_x_and_y
     assert ph.action_name(int(np.argmax(q[c]))) == "+x+y*1"
 
 
+def test_place_commit_keeps_the_grip_opening_after_the_first_open():
+    """TaskSpec.place_commit: place's ``hold_open``, Nut's since round 3 (its place unchanged by the
+    field), an option for Can and Stack; after the phase's first ``open`` a move keeps the gripper
+    opening, without it the move closes the grip again.  Refused without a place phase and by the
+    baseline; the option reaches the spec and names its held-out CSVs."""
+    import argparse
+
+    from robosuite_bridge import study
+    from robosuite_bridge.tasks import NUT_XY, PlaceDiscretizer
+
+    nut = phases_for("nut")[-1]
+    assert nut == PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, hold_open=True, release_hold_gain=2.0,
+                                   random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
+    assert not phases_for(replace(TASKS["nut"], place_commit=False))[-1].hold_open
+    assert not phases_for("can")[-1].hold_open and not phases_for("stack")[-1].hold_open
+    f = np.zeros(N_TASK_FEAT)
+    for task in ("can", "stack"):
+        off, on = phases_for(task)[-1], phases_for(replace(TASKS[task], place_commit=True))[-1]
+        assert replace(on, hold_open=False) == off
+        opening = int(np.flatnonzero(on.still)[0])
+        for P, grip in ((off, 1.0), (on, -1.0)):
+            ctx: dict = {}
+            P.start(f, ctx)
+            assert P.command(0, f, ctx)[3] == 1.0  # before any open: the move holds the grip closed
+            assert P.command(opening, f, ctx)[3] == -1.0
+            assert P.command(0, f, ctx)[3] == grip  # after it: committed, or closed again
+            P.start(f, ctx)
+            assert P.command(0, f, ctx)[3] == 1.0  # a new place phase: not committed yet
+    with pytest.raises(ConfigurationError, match="no place phase for place_commit"):
+        replace(TASKS["lift"], place_commit=True)
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--place-commit", "on"])) == {"place_commit": True}
+    assert study.heldout_name("can", replace(TASKS["can"], place_commit=True)) == "heldout_commiton.csv"
+    assert study.heldout_name("nut", replace(TASKS["nut"], place_commit=False)) == "heldout_commitoff.csv"
+    assert study.heldout_name("nut", TASKS["nut"]) == "heldout.csv"
+
+
 def test_diagonal_names_phases_that_move_the_hand_in_xy():
     import argparse
 
@@ -517,7 +555,8 @@ def test_authors_episode_option_reaches_evaluation_episodes_only(tmp_path, monke
     study.heldout(tmp_path, "stack", [0], 2, env_for=lambda t, s: FakeStack(), log=lambda *_: None, spec=spec)
     assert seen == [(False, AUTHORS_EPISODE["stack"])] * 2
     assert (tmp_path / "stack" / "compositional" / "heldout_authorson.csv").exists()
-    for bad in (spec, replace(TASKS["stack"], reach_moved=0.01), replace(TASKS["stack"], diagonal=("place",))):
+    for bad in (spec, replace(TASKS["stack"], reach_moved=0.01), replace(TASKS["stack"], diagonal=("place",)),
+                replace(TASKS["stack"], place_commit=True)):
         with pytest.raises(ConfigurationError, match="not the baseline"):
             study.run("stack", "baseline", 0, 300, tmp_path, 150, 2, env=FakeStack(), log=lambda *_: None, spec=bad)
 
@@ -1760,6 +1799,9 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
     study.run("stack", "compositional", 0, 400, tmp_path / "b", 400, 1, env=FakeStack(), log=lambda *_: None)
     data = TaskSamples.load(tmp_path / "b" / "stack" / "compositional" / "seed_0" / "samples.npz")
     placed = trace_failures(FakeStack(), phases, data, 2, 3, (0, 1_000_000), last=4)
+    every = trace_failures(FakeStack(), phases, data, 2, 3, (0, 1_000_000), last=4, every=True)  # successes too
+    assert [r["success"] for r in every] == [r["success"] for r in placed] and all(r["trace"] for r in every)
+    assert [r["trace"] for r in every if not r["success"]] == [r["trace"] for r in placed if not r["success"]]
     won = [r["release"] for r in placed if r["success"]]  # each success released the cube; FakeStack has no yaw
     assert won and all(rel["yaw"] is None and rel["tilt"] is None and np.hypot(*rel["offset"][:2]) < 0.015
                        for rel in won)
