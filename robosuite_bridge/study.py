@@ -326,7 +326,7 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     sources, frozen = sources_for(method, task, lift, spec)
     settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
     if method == "baseline" and (spec.authors_episode or spec.reach_moved or spec.diagonal
-                                 or spec.place_commit != TASKS[task].place_commit):
+                                 or spec.commits != TASKS[task].commits):
         raise ConfigurationError("--authors-episode, --reach-moved, --diagonal and --place-commit change the zig-zag's "
                                  "episodes or phases, not the baseline's monolithic MDP")
     root = Path(out) / task / method / f"seed_{seed}"
@@ -586,7 +586,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
         ([f"moved{spec.reach_moved:g}"] if spec.reach_moved != d.reach_moved else []) + \
         (["diag" + "-".join(spec.diagonal)] if spec.diagonal != d.diagonal else []) + \
-        (["commit" + ("on" if spec.place_commit else "off")] if spec.place_commit != d.place_commit else []) + \
+        (["commit" + ("on" if spec.commits else "off")] if spec.commits != d.commits else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
          if spec.lift_close != d.lift_close else []) + \

@@ -126,11 +126,13 @@ class TaskSpec:
     there (``reach_moved``), and reach's model has an absorbing failure cell that those transitions
     enter.  0: off, reach's model cannot see a push (round 46: 31% of Can's training reaches moved
     the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object)."""
-    place_commit: bool = False
+    place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
-    move keeps the gripper opening.  Nut: on since round 3 (its released nut slides down the peg).
-    Can: off, an option (round 48): the release dithered, a move chosen while the gripper's command
-    still fell closing the grip again (22 of 40 traced place phases began ``open`` more than once)."""
+    move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
+    (a run's record without it means None): Nut on since round 3 (its released nut slides down the
+    peg), Can and Stack off.  Can: an option (round 48): the release dithered, a move chosen while the
+    gripper's command still fell closing the grip again (22 of 40 traced place phases began ``open``
+    more than once)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
@@ -282,8 +284,9 @@ class TaskSpec:
             raise ConfigurationError(f"task {self.name!r}: reach_moved is a distance in [0, 0.5) m that fails a first "
                                      f"phase reach, not with retry; got {self.reach_moved!r} (phases "
                                      f"{list(self.phases)}, retry {self.retry})")
-        if self.place_commit and "place" not in self.phases:
-            raise ConfigurationError(f"task {self.name!r} has no place phase for place_commit (phases {list(self.phases)})")
+        if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
+            raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
+                                     f"{self.place_commit!r} (phases {list(self.phases)})")
         if self.authors_episode and self.retry:
             raise ConfigurationError(f"task {self.name!r}: authors_episode and retry are two different episodes "
                                      "(the authors' has no reset within it); choose one")
@@ -294,6 +297,11 @@ class TaskSpec:
     def authors(self) -> AuthorsEpisode | None:
         """The authors' evaluation episode of this task with ``authors_episode``, else None (ours)."""
         return AUTHORS_EPISODE[self.name] if self.authors_episode else None
+
+    @property
+    def commits(self) -> bool:
+        """Whether place's release commits: ``place_commit``, or where None the task's own (Nut)."""
+        return self.name == "nut" if self.place_commit is None else self.place_commit
 
     @property
     def pessimism(self) -> Pessimism:
@@ -307,7 +315,7 @@ TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045, eval_pessimism=0.0, frontier=False),
     "nut": TaskSpec("nut", "NutAssemblyRound", ("reach", "lift", "place"), 0.08, 0.17, servo_yaw=True,
-                    turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",), place_commit=True),
+                    turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
                     eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02,
                     transport_horizon=45),
@@ -895,7 +903,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
-                               diagonal="place" in spec.diagonal, hold_open=spec.place_commit))
+                               diagonal="place" in spec.diagonal, hold_open=spec.commits))
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
     return tuple(out)

@@ -504,8 +504,10 @@ def test_place_commit_keeps_the_grip_opening_after_the_first_open():
             assert P.command(0, f, ctx)[3] == grip  # after it: committed, or closed again
             P.start(f, ctx)
             assert P.command(0, f, ctx)[3] == 1.0  # a new place phase: not committed yet
-    with pytest.raises(ConfigurationError, match="no place phase for place_commit"):
-        replace(TASKS["lift"], place_commit=True)
+    assert study.heldout_name("nut", replace(TASKS["nut"], place_commit=True)) == "heldout.csv"  # Nut's own
+    for task, bad in (("lift", True), ("can", "on"), ("can", 1)):
+        with pytest.raises(ConfigurationError, match="place_commit is on or off"):
+            replace(TASKS[task], place_commit=bad)
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
     assert study.phase_overrides(ap.parse_args(["--place-commit", "on"])) == {"place_commit": True}
@@ -1009,6 +1011,14 @@ def test_a_run_records_its_settings_and_refuses_to_be_extended_with_others(tmp_p
     (root / "spec.json").write_text(json.dumps(rec))
     assert study.spec_changes(root, TASKS["stack"]) == {}
     assert study.spec_changes(root, replace(TASKS["stack"], recycle_at_rest=True)) == {"recycle_at_rest": (False, True)}
+    for task in ("nut", "can"):  # place_commit (round 48): a record without it was made with the task's own release
+        old = study.spec_record(TASKS[task])
+        del old["place_commit"]
+        (root / "spec.json").write_text(json.dumps(old))
+        assert study.spec_changes(root, TASKS[task]) == {}
+        assert study.spec_changes(root, replace(TASKS[task], place_commit=task == "can")) == \
+            {"place_commit": (None, task == "can")}
+    (root / "spec.json").write_text(json.dumps(rec))
     (root / "spec.json").unlink()  # a run made before round 41: resumed, and not given a record it may not match
     study.run("stack", "compositional", 0, 300, tmp_path, 100, 1, **quiet)
     assert len(list((root / "episodes").glob("ep_*.npz"))) > n and not (root / "spec.json").exists()
