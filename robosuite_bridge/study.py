@@ -148,8 +148,8 @@ def phase_values(text: str) -> tuple[tuple[str, float], ...]:
 
 
 def phase_names(text: str) -> tuple[str, ...]:
-    """An argparse ``type``: comma-separated phase names (``--diagonal reach,place``)."""
-    return tuple(x.strip() for x in text.split(",") if x.strip())
+    """An argparse ``type``: comma-separated phase names (``--diagonal reach,place``); ``none``: ()."""
+    return () if text.strip().lower() == "none" else tuple(x.strip() for x in text.split(",") if x.strip())
 
 
 PHASE_OPTIONS = (
@@ -160,7 +160,7 @@ PHASE_OPTIONS = (
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--diagonal", "diagonal", phase_names, "PHASE,PHASE", "the phases (reach, transport, place) whose actions "
-     "include the four xy diagonals, one step moving x and y at once (default none)"),
+     "include the four xy diagonals, one step moving x and y at once (none: no phase; default: the task's)"),
     ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
      "position (the authors' Can failure, 0.01): episodes end there, reach's model has a failure cell (default 0: off)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
@@ -220,6 +220,20 @@ def phase_overrides(a) -> dict:
         over["lift_close"] = None
         over.setdefault("lift_close_hold", 0.0)
     return over
+
+
+def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
+    """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
+    every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
+    are the phases' along one axis): ``reach_moved`` 0 and ``diagonal`` () whatever the task's
+    defaults.  Refused where ``spec`` sets those, or ``place_commit`` or ``authors_episode``, other
+    than the task's defaults do."""
+    d = TASKS[task]
+    if spec.authors_episode or spec.reach_moved != d.reach_moved or spec.diagonal != d.diagonal \
+            or spec.commits != d.commits:
+        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal and --place-commit change the zig-zag's "
+                                 "episodes or phases, not the baseline's monolithic MDP")
+    return replace(spec, reach_moved=0.0, diagonal=())
 
 
 def undefined(task: str, method: str) -> bool:
@@ -321,14 +335,12 @@ def run(task: str, method: str, seed: int, steps: int, out: Path, eval_every: in
     correct the rarely sampled pairs that policy relies on (0: explore only).  ``spec``
     (default ``TASKS[task]``) gives the pessimism and the frontier rule (ablations)."""
     spec = spec or TASKS[task]
+    if method == "baseline":
+        spec = baseline_spec(task, spec)
     exploit_policy = frontier if spec.frontier else (lambda greedy, value, explore: greedy)
     phases = phases_for(spec)
     sources, frozen = sources_for(method, task, lift, spec)
     settle = tuple(sources) if method == "recycle" and spec.recycle_exploit else ()
-    if method == "baseline" and (spec.authors_episode or spec.reach_moved or spec.diagonal
-                                 or spec.commits != TASKS[task].commits):
-        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal and --place-commit change the zig-zag's "
-                                 "episodes or phases, not the baseline's monolithic MDP")
     root = Path(out) / task / method / f"seed_{seed}"
     if root.resolve() != Path(out).resolve() / task / method / f"seed_{seed}":
         raise ConfigurationError(f"{root} resolves to {root.resolve()}, a link into another study: training here "

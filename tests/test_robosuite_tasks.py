@@ -527,6 +527,7 @@ def test_diagonal_names_phases_that_move_the_hand_in_xy():
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
     assert study.phase_overrides(ap.parse_args(["--diagonal", "reach,place"])) == {"diagonal": ("reach", "place")}
+    assert study.phase_overrides(ap.parse_args(["--diagonal", "none"])) == {"diagonal": ()}
     assert study.heldout_name("nut", replace(TASKS["nut"], diagonal=("reach", "place"))) == "heldout_diagreach-place.csv"
 
 
