@@ -162,7 +162,8 @@ PHASE_OPTIONS = (
     ("--diagonal", "diagonal", phase_names, "PHASE,PHASE", "the phases (reach, transport, place) whose actions "
      "include the four xy diagonals, one step moving x and y at once (none: no phase; default: the task's)"),
     ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
-     "position (the authors' Can failure, 0.01): episodes end there, reach's model has a failure cell (default 0: off)"),
+     "position (the authors' Can failure): episodes end there, reach's model has a failure cell (default: Can 0.01 since "
+     "round 48, the others 0: off; Can's runs before round 48: 0)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
      "keeps the gripper opening (default: Nut on, Can and Stack off)"),
@@ -226,10 +227,10 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
     are the phases' along one axis): ``reach_moved`` 0 and ``diagonal`` () whatever the task's
-    defaults.  Refused where ``spec`` sets those, or ``place_commit`` or ``authors_episode``, other
-    than the task's defaults do."""
+    defaults.  Refused where ``spec`` sets those to anything but off or the task's defaults, or
+    ``place_commit`` other than the task's, or ``authors_episode``."""
     d = TASKS[task]
-    if spec.authors_episode or spec.reach_moved != d.reach_moved or spec.diagonal != d.diagonal \
+    if spec.authors_episode or spec.reach_moved not in (0.0, d.reach_moved) or spec.diagonal not in ((), d.diagonal) \
             or spec.commits != d.commits:
         raise ConfigurationError("--authors-episode, --reach-moved, --diagonal and --place-commit change the zig-zag's "
                                  "episodes or phases, not the baseline's monolithic MDP")

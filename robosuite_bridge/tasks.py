@@ -125,7 +125,9 @@ class TaskSpec:
     Can failure criterion (0.01; ``ReachPhase.fail_moved``): training and evaluation episodes end
     there (``reach_moved``), and reach's model has an absorbing failure cell that those transitions
     enter.  0: off, reach's model cannot see a push (round 46: 31% of Can's training reaches moved
-    the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object)."""
+    the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object).  Can: 0.01 since
+    round 48 (built in round 47; confirmed on fresh seeds 47-51 in round 48: the 0.9 half met in the
+    authors' episode at 30,061 steps, the final models 227 / 250 there); every Can run before it: 0."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
@@ -283,7 +285,8 @@ class TaskSpec:
                 self.reach_moved and (self.retry or self.phases[0] != "reach")):
             raise ConfigurationError(f"task {self.name!r}: reach_moved is a distance in [0, 0.5) m that fails a first "
                                      f"phase reach, not with retry; got {self.reach_moved!r} (phases "
-                                     f"{list(self.phases)}, retry {self.retry})")
+                                     f"{list(self.phases)}, retry {self.retry}; Can's default is 0.01 since "
+                                     "round 48: with retry give --reach-moved 0)")
         if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
@@ -318,7 +321,7 @@ TASKS = {
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
                     eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02,
-                    transport_horizon=45),
+                    transport_horizon=45, reach_moved=0.01),
 }
 
 

@@ -418,8 +418,28 @@ def test_reach_moved_is_a_small_distance_of_a_first_reach_and_not_retry():
         with pytest.raises(ConfigurationError, match="reach_moved"):
             replace(TASKS["can"], reach_moved=bad)
     with pytest.raises(ConfigurationError, match="not with retry"):
-        replace(TASKS["can"], reach_moved=0.01, retry=True)
-    assert TASKS["can"].reach_moved == 0.0
+        replace(TASKS["stack"], reach_moved=0.01, retry=True)
+    with pytest.raises(ConfigurationError, match=r"not with retry.*--reach-moved 0"):  # Can's default since round 48
+        replace(TASKS["can"], retry=True)
+    assert replace(TASKS["can"], retry=True, reach_moved=0.0).retry  # the runs of round 43
+    assert TASKS["can"].reach_moved == 0.01 and all(TASKS[t].reach_moved == 0.0 for t in ("lift", "stack", "nut"))
+
+
+def test_the_baseline_runs_without_the_zigzags_reach_failure_and_diagonals():
+    """``study.baseline_spec``: the monolithic MDP has neither (every baseline run), whatever the
+    task's defaults (Can's reach_moved since round 48); set to anything else they are refused."""
+    from robosuite_bridge import study
+
+    for task in TASKS:
+        b = study.baseline_spec(task, TASKS[task])
+        assert b.reach_moved == 0.0 and b.diagonal == () and b.commits == TASKS[task].commits
+        assert b == replace(TASKS[task], reach_moved=0.0, diagonal=())
+        assert study.baseline_spec(task, b) == b  # given off explicitly
+    assert study.baseline_spec("can", TASKS["can"]) != TASKS["can"]
+    for bad in (replace(TASKS["can"], reach_moved=0.02), replace(TASKS["can"], diagonal=("place",)),
+                replace(TASKS["can"], place_commit=True), replace(TASKS["can"], authors_episode=True)):
+        with pytest.raises(ConfigurationError, match="not the baseline"):
+            study.baseline_spec("can", bad)
 
 
 def test_reach_moved_option_reaches_training_and_evaluation(tmp_path):
@@ -1613,7 +1633,8 @@ def test_heldout_runs_each_final_model_on_the_heldout_placements(tmp_path, monke
     spec = study.replace(study.TASKS["stack"], eval_pessimism=3.0, eval_stay=2)
     assert study.heldout_name("stack", spec) == "heldout_p3_stay2.csv"
     assert study.heldout_name("stack", study.TASKS["stack"]) == "heldout.csv"
-    assert study.heldout_name("can", study.replace(study.TASKS["can"], retry=True)) == "heldout_retryon.csv"
+    assert study.heldout_name("can", study.replace(study.TASKS["can"], retry=True, reach_moved=0.0)) == \
+        "heldout_moved0_retryon.csv"
 
 
 def test_study_script_reports_bad_input_in_one_line(tmp_path):
@@ -2567,7 +2588,8 @@ def test_reach_top_moves_the_reached_box_top_and_nothing_else():
         with pytest.raises(ConfigurationError, match="z top must lie in"):
             replace(can, reach_top=bad)
     assert all(phases_for(t)[0] == ReachPhase() for t in ("lift", "stack", "nut"))  # their defaults unchanged
-    assert box == ReachPhase() and tall == ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(0.02)))
+    assert box == ReachPhase(fail_moved=0.01) and tall == ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(0.02)),
+                                                                     fail_moved=0.01)  # Can's reach_moved
 
 
 def test_training_outcomes_split_explore_from_exploit_episodes_and_name_the_phase_each_failed_in(tmp_path, capsys):
