@@ -119,7 +119,9 @@ class TaskSpec:
     """The phases (of reach, transport, place) whose actions include the four xy diagonals at their
     first magnitude (``discretize.diagonal_moves``), after their other actions: a carry then takes
     max(|dx|, |dy|) steps, not |dx| + |dy|, against the authors' time limits (round 46: Nut's
-    successes took a median 66 of their 75 steps).  () : none, every move along one axis."""
+    successes took a median 66 of their 75 steps).  () : none, every move along one axis.  Nut's
+    ``("reach", "place")`` is an option, not the default: round 48's fresh seeds 15-19 did not meet
+    the 0.9 half in the authors' episode (its final models 225 / 250 there, round 47's 226)."""
     reach_moved: float = 0.0
     """> 0: reach fails when the object lies more than this (m) from its reset position, the authors'
     Can failure criterion (0.01; ``ReachPhase.fail_moved``): training and evaluation episodes end
@@ -132,9 +134,10 @@ class TaskSpec:
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
     (a run's record without it means None): Nut on since round 3 (its released nut slides down the
-    peg), Can and Stack off.  Can: an option (round 48): the release dithered, a move chosen while the
-    gripper's command still fell closing the grip again (22 of 40 traced place phases began ``open``
-    more than once)."""
+    peg), Can and Stack off.  Can: an option, not kept (round 48): the release dithered, a move chosen
+    while the gripper's command still fell closing the grip again (22 of 40 traced place phases began
+    ``open`` more than once), yet committed, seeds 47-51 placed 219 / 250 in the authors' episode
+    against 227 without it, their place no faster."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
