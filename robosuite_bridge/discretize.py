@@ -163,6 +163,17 @@ def diagonal_moves(m: float) -> list[np.ndarray]:
     return [np.array([sx * m, sy * m, 0.0]) for sx in (1.0, -1.0) for sy in (1.0, -1.0)]
 
 
+def extra_moves(m: float, diagonal: bool, descend: bool) -> list[np.ndarray]:
+    """The moves appended after a phase's one-axis actions (which keep their indices): the four xy
+    diagonals at m if ``diagonal``; then, if ``descend``, each xy move at m (+-x, +-y, and those
+    diagonals) with -z at m, so a hand travels and descends in one step (``TaskSpec.descend``)."""
+    diag = diagonal_moves(m) if diagonal else []
+    if not descend:
+        return diag
+    lateral = [np.array([s * m if k == 0 else 0.0, s * m if k == 1 else 0.0, 0.0]) for k in (0, 1) for s in (1.0, -1.0)]
+    return diag + [v - np.array([0.0, 0.0, m]) for v in lateral + diag]
+
+
 def move_name(v) -> str:
     """``+x*1``, ``+x-y*1`` (a diagonal) or ``stay`` for a hand displacement's first three components."""
     axes = np.flatnonzero(np.asarray(v)[:3])
@@ -200,6 +211,8 @@ class ReachDiscretizer:
     diagonal: bool = False
     """Add the four xy diagonals at the first magnitude (``diagonal_moves``), after the other
     actions: one step moves x and y at once (``TaskSpec.diagonal``)."""
+    descend: bool = False
+    """Add the descending moves (``extra_moves``): one step moves in xy and down (``TaskSpec.descend``)."""
 
     @property
     def grid(self) -> Grid:
@@ -223,7 +236,7 @@ class ReachDiscretizer:
                     out.append(v)
         if self.include_stay:
             out.append(np.zeros(3))
-        return np.asarray(out + (diagonal_moves(self.magnitudes[0]) if self.diagonal else []))
+        return np.asarray(out + extra_moves(self.magnitudes[0], self.diagonal, self.descend))
 
     @property
     def n_actions(self) -> int:

@@ -161,6 +161,9 @@ PHASE_OPTIONS = (
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--diagonal", "diagonal", phase_names, "PHASE,PHASE", "the phases (reach, transport, place) whose actions "
      "include the four xy diagonals, one step moving x and y at once (none: no phase; default: the task's)"),
+    ("--descend", "descend", phase_names, "PHASE,PHASE", "the phases (reach, transport, place) whose actions "
+     "include the descending moves: each xy move (and diagonal) with -z, one step travelling and descending "
+     "(none: no phase; default: the task's, none)"),
     ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
      "position (the authors' Can failure): episodes end there, reach's model has a failure cell (default: Can 0.01 since "
      "round 48, the others 0: off; Can's runs before round 48: 0)"),
@@ -226,15 +229,15 @@ def phase_overrides(a) -> dict:
 def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
-    are the phases' along one axis): ``reach_moved`` 0 and ``diagonal`` () whatever the task's
-    defaults.  Refused where ``spec`` sets those to anything but off or the task's defaults, or
-    ``place_commit`` other than the task's, or ``authors_episode``."""
+    are the phases' along one axis): ``reach_moved`` 0, ``diagonal`` and ``descend`` () whatever
+    the task's defaults.  Refused where ``spec`` sets those to anything but off or the task's
+    defaults, or ``place_commit`` other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.reach_moved not in (0.0, d.reach_moved) or spec.diagonal not in ((), d.diagonal) \
-            or spec.commits != d.commits:
-        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal and --place-commit change the zig-zag's "
-                                 "episodes or phases, not the baseline's monolithic MDP")
-    return replace(spec, reach_moved=0.0, diagonal=())
+            or spec.descend not in ((), d.descend) or spec.commits != d.commits:
+        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal, --descend and --place-commit change the "
+                                 "zig-zag's episodes or phases, not the baseline's monolithic MDP")
+    return replace(spec, reach_moved=0.0, diagonal=(), descend=())
 
 
 def undefined(task: str, method: str) -> bool:
@@ -599,6 +602,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
         ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
         ([f"moved{spec.reach_moved:g}"] if spec.reach_moved != d.reach_moved else []) + \
         (["diag" + "-".join(spec.diagonal)] if spec.diagonal != d.diagonal else []) + \
+        (["desc" + "-".join(spec.descend)] if spec.descend != d.descend else []) + \
         (["commit" + ("on" if spec.commits else "off")] if spec.commits != d.commits else []) + \
         ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
         (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]

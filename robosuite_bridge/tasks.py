@@ -44,7 +44,7 @@ from .discretize import (
     LiftDiscretizer,
     ReachDiscretizer,
     W,
-    diagonal_moves,
+    extra_moves,
     hand_object_xy,
     hand_speed,
     move_name,
@@ -122,6 +122,13 @@ class TaskSpec:
     successes took a median 66 of their 75 steps).  () : none, every move along one axis.  Nut's
     ``("reach", "place")`` is an option, not the default: round 48's fresh seeds 15-19 did not meet
     the 0.9 half in the authors' episode (its final models 225 / 250 there, round 47's 226)."""
+    descend: tuple[str, ...] = ()
+    """The phases (of reach, transport, place) whose actions include the descending moves
+    (``discretize.extra_moves``): each first-magnitude xy move (+-x, +-y, and the diagonals where
+    ``diagonal`` names the phase) with -z at that magnitude, appended after the phase's other
+    actions: a hand above and away from its target then travels and descends in one step,
+    max(|dxy|, |dz|) steps instead of their sum (round 48: the remaining failures ran out of the
+    authors' time limits).  () : none."""
     reach_moved: float = 0.0
     """> 0: reach fails when the object lies more than this (m) from its reset position, the authors'
     Can failure criterion (0.01; ``ReachPhase.fail_moved``): training and evaluation episodes end
@@ -281,9 +288,10 @@ class TaskSpec:
             if "lift" not in self.phases:
                 raise ConfigurationError(f"task {self.name!r} has no lift phase for lift_hold_grip {self.lift_hold_grip!r}")
             phases_for(self)  # LiftPhase checks it is an edge of the object-height axis
-        if bad := sorted(set(self.diagonal) - (set(self.phases) & {"reach", "transport", "place"})):
-            raise ConfigurationError(f"task {self.name!r}: diagonal names {bad}, not among its phases that move the "
-                                     f"hand in xy ({[p for p in self.phases if p != 'lift']})")
+        for moves in ("diagonal", "descend"):
+            if bad := sorted(set(getattr(self, moves)) - (set(self.phases) & {"reach", "transport", "place"})):
+                raise ConfigurationError(f"task {self.name!r}: {moves} names {bad}, not among its phases that move "
+                                         f"the hand in xy ({[p for p in self.phases if p != 'lift']})")
         if isinstance(self.reach_moved, bool) or not 0.0 <= self.reach_moved < 0.5 or (
                 self.reach_moved and (self.retry or self.phases[0] != "reach")):
             raise ConfigurationError(f"task {self.name!r}: reach_moved is a distance in [0, 0.5) m that fails a first "
@@ -579,10 +587,10 @@ def _moves(mags, gripper):
     return out
 
 
-def _diagonals(d, gripper) -> list[np.ndarray]:
-    """``discretize.diagonal_moves`` at discretizer d's first magnitude with the gripper command, if
-    ``d.diagonal`` (appended after d's other actions, which keep their indices), else none."""
-    return [np.r_[v, gripper] for v in diagonal_moves(d.magnitudes[0])] if d.diagonal else []
+def _extras(d, gripper) -> list[np.ndarray]:
+    """``discretize.extra_moves`` at discretizer d's first magnitude (``d.diagonal``, ``d.descend``)
+    with the gripper command, appended after d's other actions, which keep their indices."""
+    return [np.r_[v, gripper] for v in extra_moves(d.magnitudes[0], d.diagonal, d.descend)]
 
 
 def _move_name(v):
@@ -603,7 +611,9 @@ class TransportDiscretizer(_Phase):
     edges_z: tuple[float, ...] = (0.95, 1.0, 1.05, 1.1, 1.2)
     magnitudes: tuple[float, ...] = (1.0, 0.5)
     diagonal: bool = False
-    """Add the xy diagonals (``_diagonals``; ``TaskSpec.diagonal``)."""
+    """Add the xy diagonals (``_extras``; ``TaskSpec.diagonal``)."""
+    descend: bool = False
+    """Add the descending moves (``_extras``; ``TaskSpec.descend``)."""
     cross_y: float = 0.03
     task_reward: float = 10.0
     drop_dist: float = 0.06
@@ -623,7 +633,7 @@ class TransportDiscretizer(_Phase):
 
     @property
     def moves(self):
-        return np.asarray(_moves(self.magnitudes, 1.0) + _diagonals(self, 1.0))
+        return np.asarray(_moves(self.magnitudes, 1.0) + _extras(self, 1.0))
 
     n_actions = property(lambda s: len(s.moves))
 
@@ -682,7 +692,9 @@ class PlaceDiscretizer(_Phase):
     edges_cmd: tuple[float, ...] = (0.0,)
     magnitudes: tuple[float, ...] = (1.0, 0.3)
     diagonal: bool = False
-    """Add the xy diagonals (``_diagonals``, after ``open``; ``TaskSpec.diagonal``)."""
+    """Add the xy diagonals (``_extras``, after ``open``; ``TaskSpec.diagonal``)."""
+    descend: bool = False
+    """Add the descending moves (``_extras``, after ``open`` and the diagonals; ``TaskSpec.descend``)."""
     task_reward: float = 10.0
     fall_z: float = 0.02
     horizon: int = 30
@@ -702,7 +714,7 @@ class PlaceDiscretizer(_Phase):
 
     @property
     def moves(self):
-        return np.asarray(_moves(self.magnitudes, 1.0) + [np.array([0.0, 0.0, 0.0, -1.0])] + _diagonals(self, 1.0))
+        return np.asarray(_moves(self.magnitudes, 1.0) + [np.array([0.0, 0.0, 0.0, -1.0])] + _extras(self, 1.0))
 
     n_actions = property(lambda s: len(s.moves))
 
@@ -877,7 +889,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
         elif p == "reach":
             out.append(ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(spec.reach_top), speed_edges=spec.reach_speed,
                                                    include_stay=bool(spec.reach_speed),
-                                                   diagonal="reach" in spec.diagonal),
+                                                   diagonal="reach" in spec.diagonal,
+                                                   descend="reach" in spec.descend),
                                   fail_moved=spec.reach_moved or None))
         elif p == "lift":
             h = spec.raise_height
@@ -897,7 +910,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                  # A lift above Nut's 0.08 (Lift raised to Can's 0.20) gets Can's
                                  horizon=40 if spec.name == "can" or h > 0.08 else 25))
         elif p == "transport":
-            T = TransportDiscretizer(horizon=spec.transport_horizon, diagonal="transport" in spec.diagonal)
+            T = TransportDiscretizer(horizon=spec.transport_horizon, diagonal="transport" in spec.diagonal,
+                                     descend="transport" in spec.descend)
             out.append(replace(T, edges_y=spec.transport_y) if spec.transport_y else T)
         elif p == "place":
             # Can: the bin quadrant accepts +-9 cm (x) / +-12 cm (y), and the can starts place
@@ -909,7 +923,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
-                               diagonal="place" in spec.diagonal, hold_open=spec.commits))
+                               diagonal="place" in spec.diagonal, descend="place" in spec.descend,
+                               hold_open=spec.commits))
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
     return tuple(out)

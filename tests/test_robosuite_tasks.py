@@ -496,6 +496,64 @@ def test_diagonal_reach_prior_takes_the_diagonal_toward_an_object_off_in_x_and_y
     assert ph.action_name(int(np.argmax(q[c]))) == "+x+y*1"
 
 
+def test_descending_moves_come_after_the_diagonals_of_the_phases_named():
+    """TaskSpec.descend: each first-magnitude xy move (+-x, +-y, then the diagonals where the phase
+    has them) with -z at that magnitude, appended after every other action (which keeps its index,
+    name and command); the phases not named are unchanged."""
+    for task, diag, named in (("can", (), ("reach", "place")), ("nut", ("reach", "place"), ("reach", "place")),
+                              ("can", ("transport",), ("reach", "transport"))):
+        base = phases_for(replace(TASKS[task], diagonal=diag))
+        desc = phases_for(replace(TASKS[task], diagonal=diag, descend=named))
+        for b, d in zip(base, desc):
+            lateral = ["+x", "-x", "+y", "-y"] + (["+x+y", "+x-y", "-x+y", "-x-y"] if b.name in diag else [])
+            extra = len(lateral) if b.name in named else 0
+            assert d.n_actions == b.n_actions + extra
+            for a in range(b.n_actions):
+                assert d.action_name(a) == b.action_name(a)
+                np.testing.assert_array_equal(d.command(a, np.zeros(N_TASK_FEAT), {}), b.command(a, np.zeros(N_TASK_FEAT), {}))
+            names = [d.action_name(a) for a in range(b.n_actions, d.n_actions)]
+            assert names == ([] if not extra else [f"{v}-z*1" for v in lateral])
+            for a in range(b.n_actions, d.n_actions):
+                cmd = d.command(a, np.zeros(N_TASK_FEAT), {})
+                assert cmd[2] == -1.0 and np.count_nonzero(cmd[:2]) == (1 if a < b.n_actions + 4 else 2)
+                assert cmd[3] == (-1.0 if b.name == "reach" else 1.0)  # reach open, the carries closed
+    for task, bad in (("nut", ("lift",)), ("stack", ("transport",))):
+        with pytest.raises(ConfigurationError, match="descend names"):
+            replace(TASKS[task], descend=bad)
+
+
+def test_descending_reach_prior_takes_the_step_that_travels_and_descends():
+    """The explorer's nominal prior knows a step moving in x and down closes an (x, z) offset
+    faster than either axis alone."""
+    from robosuite_bridge.loop import explore_q
+    from robosuite_bridge.tasks import phase_estimate
+
+    ph = phases_for(replace(TASKS["can"], descend=("reach",)))[0]
+    f = np.zeros(N_TASK_FEAT)
+    f[3:6] = (0.0, 0.0, TABLE + 0.02)
+    f[0:3] = f[3:6] + (-0.07, 0.0, 0.07)
+    c = int(ph.cells(f)[0])
+    q = explore_q(phase_estimate(TaskSamples.empty(), 0, ph), ph.explore_prior(), ph.dead_cells(), 0.95)
+    assert ph.action_name(int(np.argmax(q[c]))) == "+x-z*1"
+
+
+def test_descend_option_reaches_the_spec_and_is_not_the_baselines():
+    import argparse
+
+    from robosuite_bridge import study
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--descend", "reach,place"])) == {"descend": ("reach", "place")}
+    assert study.phase_overrides(ap.parse_args(["--descend", "none"])) == {"descend": ()}
+    spec = replace(TASKS["nut"], diagonal=("reach", "place"), descend=("reach", "place"))
+    assert study.heldout_name("nut", spec) == "heldout_diagreach-place_descreach-place.csv"
+    assert study.heldout_name("can", TASKS["can"]) == "heldout.csv"
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.baseline_spec("can", replace(TASKS["can"], descend=("reach",)))
+    assert study.baseline_spec("can", replace(TASKS["can"], descend=())).descend == ()
+
+
 def test_place_commit_keeps_the_grip_opening_after_the_first_open():
     """TaskSpec.place_commit: place's ``hold_open``, Nut's since round 3 (its place unchanged by the
     field), an option for Can and Stack; after the phase's first ``open`` a move keeps the gripper
