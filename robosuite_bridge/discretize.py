@@ -163,6 +163,13 @@ def diagonal_moves(m: float) -> list[np.ndarray]:
     return [np.array([sx * m, sy * m, 0.0]) for sx in (1.0, -1.0) for sy in (1.0, -1.0)]
 
 
+def axis_moves(magnitudes) -> list[np.ndarray]:
+    """The one-axis moves (+-m along x, y, z for each magnitude m, in that order): every moving
+    phase's first actions."""
+    return [np.array([sign * m if k == axis else 0.0 for k in range(3)])
+            for m in magnitudes for axis in range(3) for sign in (1.0, -1.0)]
+
+
 def extra_moves(m: float, diagonal: bool, descend: bool) -> list[np.ndarray]:
     """The moves appended after a phase's one-axis actions (which keep their indices): the four xy
     diagonals at m if ``diagonal``; then, if ``descend``, each xy move at m (+-x, +-y, and those
@@ -227,13 +234,7 @@ class ReachDiscretizer:
 
     @property
     def moves(self) -> np.ndarray:
-        out = []
-        for m in self.magnitudes:
-            for axis in range(3):
-                for sign in (1.0, -1.0):
-                    v = np.zeros(3)
-                    v[axis] = sign * m
-                    out.append(v)
+        out = axis_moves(self.magnitudes)
         if self.include_stay:
             out.append(np.zeros(3))
         return np.asarray(out + extra_moves(self.magnitudes[0], self.diagonal, self.descend))

@@ -44,6 +44,7 @@ from .discretize import (
     LiftDiscretizer,
     ReachDiscretizer,
     W,
+    axis_moves,
     extra_moves,
     hand_object_xy,
     hand_speed,
@@ -576,15 +577,8 @@ class LiftPhase(_Phase):
 
 
 def _moves(mags, gripper):
-    out = []
-    for m in mags:
-        for axis in range(3):
-            for s in (1.0, -1.0):
-                v = np.zeros(4)
-                v[axis] = s * m
-                v[3] = gripper
-                out.append(v)
-    return out
+    """``discretize.axis_moves`` with the gripper command."""
+    return [np.r_[v, gripper] for v in axis_moves(mags)]
 
 
 def _extras(d, gripper) -> list[np.ndarray]:
