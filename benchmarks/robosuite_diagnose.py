@@ -117,7 +117,7 @@ from robosuite_bridge.study import (  # noqa: E402
     sources_for,
     theorem3_text,
 )
-from robosuite_bridge.tasks import OBJ, TASKS, LiftPhase, TaskSamples, phases_for  # noqa: E402
+from robosuite_bridge.tasks import OBJ, TASKS, LiftPhase, TaskSamples, check_at_rest, phases_for  # noqa: E402
 
 
 def _outcome_text(kind: str, c: dict) -> str:
@@ -301,6 +301,7 @@ def main(argv=None) -> int:
     if a.what == "pushed":
         if not 0 < a.dist < 1:
             ap.error(f"--dist is a distance in (0, 1) m, got {a.dist!r}")
+        check_at_rest(a.task, "pushed")
         pooled = [0, 0]
         offs, sent = [], Counter()
         for seed in range(a.seed0, a.seed0 + a.seeds):

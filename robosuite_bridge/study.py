@@ -50,6 +50,7 @@ from .tasks import (
     TaskSamples,
     TaskSpec,
     build_task_models,
+    check_at_rest,
     episode_budget,
     phases_for,
     run_mono_episode,
@@ -166,7 +167,7 @@ PHASE_OPTIONS = (
      "(none: no phase; default: the task's, none)"),
     ("--reach-moved", "reach_moved", float, "DIST", "reach fails when the object lies DIST m from its reset "
      "position (the authors' Can failure): episodes end there, reach's model has a failure cell (default: Can 0.01 since "
-     "round 48, the others 0: off; Can's runs before round 48: 0)"),
+     "round 48, the others 0: off; Can's runs before round 48: 0; Can only: the other tasks' objects fall at the reset)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
      "keeps the gripper opening (default: Nut on, Can and Stack off)"),
@@ -1157,6 +1158,9 @@ def main(argv=None) -> int:
     if a.stay_phases is not None:  # "all": None, every phase
         over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}
+    for t in tasks:
+        if specs[t].reach_moved:
+            check_at_rest(t, f"--reach-moved {specs[t].reach_moved:g}")
     if not a.heldout and (a.upto is not None or a.placements is not None):
         raise ConfigurationError("--upto and --placements choose the models and placements of --heldout N; "
                                  "without it the study would run and ignore them")

@@ -55,7 +55,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "transition_radii", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "AUTHORS_EPISODE", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
+           "N_TASK_FEAT", "AUTHORS_EPISODE", "AT_REST_AT_RESET", "check_at_rest", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
            "yaw_servo", "handle_turn"]
 
 N_TASK_FEAT = 16
@@ -137,7 +137,9 @@ class TaskSpec:
     enter.  0: off, reach's model cannot see a push (round 46: 31% of Can's training reaches moved
     the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object).  Can: 0.01 since
     round 48 (built in round 47; confirmed on fresh seeds 47-51 in round 48: the 0.9 half met in the
-    authors' episode at 30,061 steps, the final models 227 / 250 there); every Can run before it: 0."""
+    authors' episode at 30,061 steps, the final models 227 / 250 there); every Can run before it: 0.
+    The study refuses it for the other tasks, whose objects are still falling at the reset
+    (``AT_REST_AT_RESET``)."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
@@ -1281,6 +1283,24 @@ AUTHORS_EPISODE = {"lift": AuthorsEpisode(50), "stack": AuthorsEpisode(75), "nut
                    "can": AuthorsEpisode(100, 0.01)}
 """The authors' episode of each task (their ``register_envs``' ``max_episode_steps`` and
 ``_evaluate_task``'s ``task_failed``)."""
+
+
+AT_REST_AT_RESET = ("can",)
+"""The tasks whose object lies at rest where robosuite's reset places it (PickPlace's ``z_offset``
+0), so that its distance from there measures a push (``reach_moved``, ``diagnose.object_pushed``).
+Lift's and Stack's cubes are placed 1 cm up (``z_offset`` 0.01) and Nut's nut 2 cm: they are
+still falling there.  Three steps of an open hand held still, far above, move Lift's and Stack's
+cube 10.1 mm, Nut's grasp point 60 mm and Can's can 0.3 mm from where the reset placed them (five
+placements each, alike; docs round 49), so in those three every reach would count as a push."""
+
+
+def check_at_rest(task: str, what: str) -> None:
+    """A ``ConfigurationError`` naming ``what`` unless ``task`` is ``AT_REST_AT_RESET``."""
+    if task not in AT_REST_AT_RESET:
+        raise ConfigurationError(f"{what} measures the object's distance from where the reset placed it, and "
+                                 f"{task}'s object is still falling there (robosuite places it above the table: "
+                                 f"1-6 cm in its first steps), so every reach would count as a push; only "
+                                 f"{', '.join(AT_REST_AT_RESET)} has it at rest")
 
 
 def episode_budget(phases) -> int:
