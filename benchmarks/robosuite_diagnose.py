@@ -41,6 +41,8 @@
     # the authors' Can reach failure in the training samples: the reach phases (the first phase) after a step of which the object
     # lay more than --dist m from its start; at that step the hand's offset to it and the action sent
     python benchmarks/robosuite_diagnose.py pushed --out DIR --task can --seeds 5 --seed0 35 [--dist 0.01]
+    # what each action of a phase covers: the hand's median displacement per step in the runs' samples
+    python benchmarks/robosuite_diagnose.py hand --out DIR --task can --seeds 5 --seed0 47 --phase 0 --descend reach,place
     # where the final models' recorded evaluation episodes spent their steps, by phase, per task, method and outcome
     # (CSV globs, as robosuite_study.py --paired reads them: heldout*.csv every row, a curve.csv its last checkpoint)
     python benchmarks/robosuite_diagnose.py steps --csv "DIR*/*/*/heldout*.csv"
@@ -88,6 +90,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     LIFT_OUTCOMES,
     MOTIONS,
     cell_values,
+    hand_moves,
     lift_starts,
     lift_table,
     motion_dependence,
@@ -129,7 +132,7 @@ def _outcome_text(kind: str, c: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
-                                     "outcomes", "motion", "values", "moves", "pushed", "steps"))
+                                     "outcomes", "motion", "values", "moves", "hand", "pushed", "steps"))
     ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -283,6 +286,13 @@ def main(argv=None) -> int:
         for r in cell_values(phases, samples(a.seed), sources(a.seed), i, cells, 0.95, spec.pessimism):
             print(f"  ({r['cell']}, {P.action_name(r['action'])}): n={r['n']:5d} stay {r['stay']:.2f} R {r['R']:+.3f} "
                   f"Q {r['Q']:+.3f} explorer Q {r['Q_explore']:+.3f}{'  <- chosen' if r['chosen'] else ''}")
+        return 0
+    if a.what == "hand":
+        data = TaskSamples.concat([samples(s) for s in range(a.seed0, a.seed0 + a.seeds)])
+        print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, phase {P.name}: the hand's median "
+              "displacement per step (mm, x y z) by action")
+        for r in hand_moves(data, i, P.n_actions):
+            print(f"  {P.action_name(r['action']):>9s} n={r['n']:6d} " + " ".join(f"{1000 * v:+6.1f}" for v in r["median"]))
         return 0
     if a.what == "moves":
         if a.action not in names or not np.any(P.moves[names[a.action]][:3]):

@@ -27,7 +27,7 @@ from .tasks import (
     send_command,
 )
 
-__all__ = ["cell_values", "finger_motion", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "object_moves", "object_pushed", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
+__all__ = ["cell_values", "finger_motion", "hand_moves", "lift_starts", "lift_table", "motion_dependence", "motion_rises", "object_moves", "object_pushed", "pair_outcomes", "palm_contacts", "raised_and_held", "release_ends", "release_offsets", "release_table", "scripted_descent",
            "scripted_grasp", "scripted_lift", "scripted_release", "trace_failures", "training_outcomes"]
 
 
@@ -103,6 +103,17 @@ def object_moves(data: TaskSamples, i: int, move: np.ndarray, action: int, rows,
                 out.append({ra: (re[bi - 1], re[bi]), ca: (ce[bj - 1], ce[bj]), "n": int(k.sum()),
                             "median": float(np.median(along[k]))})
     return out
+
+
+def hand_moves(data: TaskSamples, i: int, n_actions: int, min_n: int = 20) -> list[dict]:
+    """Phase ``i``'s samples per action (those with ``min_n`` samples): ``{"action", "n", "median"}``,
+    the median of the hand's displacement per step (m, x y z), what a move covers in the simulator
+    (a descending move against its two one-axis parts: docs, round 49)."""
+    m = data.phase == i
+    a, d = data.action[m], data.F2[m][:, HAND] - data.F[m][:, HAND]
+    n = np.bincount(a, minlength=n_actions)
+    return [{"action": k, "n": int(n[k]), "median": np.median(d[a == k], axis=0)}
+            for k in np.flatnonzero(n >= min_n)]
 
 
 def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2) -> dict:

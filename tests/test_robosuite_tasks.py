@@ -2005,6 +2005,38 @@ def test_cell_values_are_the_evaluation_models_q_and_the_policy_maximises_them(t
     assert "values needs --cells" in capsys.readouterr().err
 
 
+def test_hand_moves_are_the_hands_median_displacement_per_action(tmp_path, capsys):
+    """``diagnose.hand_moves`` (``robosuite_diagnose.py hand``): per action of the phase with
+    ``min_n`` samples, the median of the hand's displacement over a step; other phases ignored."""
+    import runpy
+    from pathlib import Path
+
+    from robosuite_bridge.diagnose import hand_moves
+    from robosuite_bridge.discretize import HAND
+
+    spec = replace(TASKS["can"], descend=("reach",))
+    P = phases_for(spec)[0]
+    fwd, desc = (next(k for k in range(P.n_actions) if P.action_name(k) == x) for x in ("+x*1", "+x-z*1"))
+    n = 60
+    F = np.zeros((n, N_TASK_FEAT))
+    F2 = F.copy()
+    act = np.repeat([fwd, desc, 0], 20).astype(np.int16)
+    F2[:20, HAND.start] = 0.018
+    F2[20:40, HAND.start], F2[20:40, HAND.start + 2] = 0.017, -0.019
+    F2[20:23, HAND.start] = 1.0  # three outliers do not move a median
+    phase = np.r_[np.zeros(40, np.int8), np.ones(20, np.int8)]  # the last 20 are another phase's
+    data = TaskSamples(F, F2, phase, act, np.zeros(n, bool), np.zeros(n, np.int64))
+    got = {P.action_name(r["action"]): (r["n"], tuple(np.round(r["median"], 6))) for r in hand_moves(data, 0, P.n_actions)}
+    assert got == {"+x*1": (20, (0.018, 0.0, 0.0)), "+x-z*1": (20, (0.017, 0.0, -0.019))}
+    assert hand_moves(data, 0, P.n_actions, min_n=21) == []
+    run = tmp_path / "can" / "compositional" / "seed_0"
+    run.mkdir(parents=True)
+    data.save(run / "samples.npz")
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    assert main(["hand", "--out", str(tmp_path), "--task", "can", "--seeds", "1", "--phase", "0", "--descend", "reach"]) == 0
+    assert "+x-z*1 n=    20  +17.0   +0.0  -19.0" in capsys.readouterr().out
+
+
 def test_object_moves_are_median_displacements_along_the_move_by_position_bin(tmp_path, capsys):
     """``diagnose.object_moves`` (``robosuite_diagnose.py moves``): bins of the object's absolute
     position, the median of its displacement projected on the move's direction, bins under
