@@ -129,7 +129,10 @@ class TaskSpec:
     ``diagonal`` names the phase) with -z at that magnitude, appended after the phase's other
     actions: a hand above and away from its target then travels and descends in one step,
     max(|dxy|, |dz|) steps instead of their sum (round 48: the remaining failures ran out of the
-    authors' time limits).  () : none."""
+    authors' time limits).  () : none.  An option, not kept (round 49, each against its comparison on the
+    same seeds, the authors' episode): in place they break it (Can 205 / 250 against 227, two-cell
+    loops; Nut with the diagonals 70 / 250, the nut dropped); in reach they save 4-5 steps of the
+    successes and win none (Can 225 against 227, Nut 219 against the diagonals' 225)."""
     reach_moved: float = 0.0
     """> 0: reach fails when the object lies more than this (m) from its reset position, the authors'
     Can failure criterion (0.01; ``ReachPhase.fail_moved``): training and evaluation episodes end
