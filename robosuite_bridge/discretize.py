@@ -177,7 +177,7 @@ def extra_moves(m: float, diagonal: bool, descend: bool) -> list[np.ndarray]:
     diag = diagonal_moves(m) if diagonal else []
     if not descend:
         return diag
-    lateral = [np.array([s * m if k == 0 else 0.0, s * m if k == 1 else 0.0, 0.0]) for k in (0, 1) for s in (1.0, -1.0)]
+    lateral = axis_moves((m,))[:4]  # +x, -x, +y, -y
     return diag + [v - np.array([0.0, 0.0, m]) for v in lateral + diag]
 
 
