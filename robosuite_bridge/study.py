@@ -50,7 +50,6 @@ from .tasks import (
     TaskSamples,
     TaskSpec,
     build_task_models,
-    check_at_rest,
     episode_budget,
     phases_for,
     run_mono_episode,
@@ -1158,9 +1157,6 @@ def main(argv=None) -> int:
     if a.stay_phases is not None:  # "all": None, every phase
         over["eval_stay_phases"] = None if a.stay_phases == "all" else tuple(p for p in a.stay_phases.split(",") if p)
     specs = {t: replace(TASKS[t], **over) for t in tasks}
-    for t in tasks:
-        if specs[t].reach_moved:
-            check_at_rest(t, f"--reach-moved {specs[t].reach_moved:g}")
     if not a.heldout and (a.upto is not None or a.placements is not None):
         raise ConfigurationError("--upto and --placements choose the models and placements of --heldout N; "
                                  "without it the study would run and ignore them")

@@ -141,7 +141,7 @@ class TaskSpec:
     the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object).  Can: 0.01 since
     round 48 (built in round 47; confirmed on fresh seeds 47-51 in round 48: the 0.9 half met in the
     authors' episode at 30,061 steps, the final models 227 / 250 there); every Can run before it: 0.
-    The study refuses it for the other tasks, whose objects are still falling at the reset
+    ``TaskEnv`` refuses it for the other tasks, whose objects are still falling at the reset
     (``AT_REST_AT_RESET``)."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
@@ -1513,6 +1513,11 @@ class TaskEnv:
     centre; Can: centre of the can's bin-2 quadrant at z = bin floor + 0.2."""
 
     def __init__(self, task: str, seed: int = 0, spec: TaskSpec | None = None):
+        self.spec = spec or TASKS[task]
+        if self.spec.name != task:
+            raise ConfigurationError(f"TaskEnv({task!r}) was given the spec of task {self.spec.name!r}")
+        if self.spec.reach_moved:  # the simulator's objects: checked before robosuite is imported
+            check_at_rest(task, f"--reach-moved {self.spec.reach_moved:g} (TaskSpec.reach_moved)")
         from .env import EnvConfig, LiftEnv, silence_robosuite_macros
 
         silence_robosuite_macros()
@@ -1522,9 +1527,6 @@ class TaskEnv:
             refactor_composite_controller_config,
         )
 
-        self.spec = spec or TASKS[task]
-        if self.spec.name != task:
-            raise ConfigurationError(f"TaskEnv({task!r}) was given the spec of task {self.spec.name!r}")
         part = load_part_controller_config(default_controller="OSC_POSE" if self.spec.servo_yaw else "OSC_POSITION")
         ctrl = refactor_composite_controller_config(part, "Panda", ["right"])
         env = robosuite.make(self.spec.env_name, robots="Panda", controller_configs=ctrl, has_renderer=False,

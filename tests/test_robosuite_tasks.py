@@ -443,19 +443,23 @@ def test_the_baseline_runs_without_the_zigzags_reach_failure_and_diagonals():
 
 
 def test_reach_moved_and_pushed_are_refused_where_the_object_falls_at_the_reset(tmp_path, capsys):
-    """``check_at_rest``: the study's ``--reach-moved`` and the diagnosis ``pushed`` measure the object's
-    distance from its reset position, a push only for Can (``AT_REST_AT_RESET``)."""
+    """``check_at_rest``: ``--reach-moved`` (refused by ``TaskEnv``, before robosuite is imported) and the
+    diagnosis ``pushed`` measure the object's distance from its reset position, a push only for Can
+    (``AT_REST_AT_RESET``)."""
     import runpy
     from pathlib import Path
 
     from robosuite_bridge import study
-    from robosuite_bridge.tasks import AT_REST_AT_RESET, check_at_rest
+    from robosuite_bridge.tasks import AT_REST_AT_RESET, TaskEnv, check_at_rest
 
     assert AT_REST_AT_RESET == ("can",)
     check_at_rest("can", "x")
     for task in ("lift", "stack", "nut"):
         with pytest.raises(ConfigurationError, match=f"--reach-moved 0.01 .*{task}'s object is still falling"):
-            study.main(["--tasks", task, "--steps", "10", "--reach-moved", "0.01", "--out", str(tmp_path)])
+            study.main(["--tasks", task, "--methods", "compositional", "--steps", "10", "--reach-moved", "0.01",
+                        "--out", str(tmp_path)])
+        with pytest.raises(ConfigurationError, match=f"--reach-moved 0.01 .*{task}'s object is still falling"):
+            TaskEnv(task, 0, replace(TASKS[task], reach_moved=0.01))
     main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
     with pytest.raises(ConfigurationError, match="pushed .*nut's object is still falling"):
         main(["pushed", "--task", "nut", "--out", str(tmp_path)])
