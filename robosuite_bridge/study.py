@@ -35,6 +35,7 @@ import time
 from collections import Counter
 from dataclasses import MISSING, asdict, fields, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -226,6 +227,10 @@ def phase_overrides(a) -> dict:
     return over
 
 
+ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "diagonal": (), "descend": ()}
+"""The ``TaskSpec`` fields of the zig-zag's phases that the baseline turns off (``baseline_spec``), with their off values."""
+
+
 def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
@@ -233,11 +238,11 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     the task's defaults.  Refused where ``spec`` sets those to anything but off or the task's
     defaults, or ``place_commit`` other than the task's, or ``authors_episode``."""
     d = TASKS[task]
-    if spec.authors_episode or spec.reach_moved not in (0.0, d.reach_moved) or spec.diagonal not in ((), d.diagonal) \
-            or spec.descend not in ((), d.descend) or spec.commits != d.commits:
+    if spec.authors_episode or spec.commits != d.commits or \
+            any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
         raise ConfigurationError("--authors-episode, --reach-moved, --diagonal, --descend and --place-commit change the "
                                  "zig-zag's episodes or phases, not the baseline's monolithic MDP")
-    return replace(spec, reach_moved=0.0, diagonal=(), descend=())
+    return replace(spec, **ZIGZAG_ONLY)
 
 
 def undefined(task: str, method: str) -> bool:
