@@ -595,41 +595,40 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
     return rows
 
 
+HELDOUT_SUFFIXES = (
+    ("raise_height", "raise"), ("eval_pessimism", "p"), ("eval_stay", "stay"), ("eval_stay_phases", "stay"),
+    ("reach_speed", "reach"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("diagonal", "diag"),
+    ("descend", "desc"), ("commits", "commit"), ("lift_brake", "brake"), ("lift_close", "close"),
+    ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
+    ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("recycle_order", "order"),
+    ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"),
+    ("eval_pessimism_by", "pby"), ("eval_transition_by", "pt"), ("transport_horizon", "th"), ("retry", "retry"),
+    ("authors_episode", "authors"))
+"""``heldout_name``'s suffixes, in file-name order: (``TaskSpec`` attribute, prefix), the value
+written by ``suffix_value``.  ``eval_stay_phases`` None or () is every phase: ``stayall``."""
+
+
+def suffix_value(v) -> str:
+    """A setting as a file name writes it: ``on`` / ``off`` for a bool, ``off`` for None, %g for a
+    number, a tuple's items joined by ``-`` and a pair's two by nothing (``(("place", 0.1),)`` ->
+    ``place0.1``)."""
+    if v is None or isinstance(v, bool):
+        return "on" if v else "off"
+    if isinstance(v, (int, float)):
+        return f"{v:g}"
+    if isinstance(v, tuple):
+        return "-".join("".join(map(suffix_value, e)) if isinstance(e, tuple) else suffix_value(e) for e in v)
+    return str(v)
+
+
 def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None = None) -> str:
-    """``heldout.csv``, with a suffix for each setting that differs from ``TASKS[task]``, the
-    held-out placements and the final model: ``heldout_p3_stay2_at0-1000000_upto25000.csv``."""
+    """``heldout.csv``, with a suffix for each setting that differs from ``TASKS[task]``
+    (``HELDOUT_SUFFIXES``), the held-out placements and the final model:
+    ``heldout_p3_stay2_at0-1000000_upto25000.csv``."""
     d = TASKS[task]
-    parts = ([f"raise{spec.raise_height:g}"] if spec.raise_height != d.raise_height else []) + \
-        ([f"p{spec.eval_pessimism:g}"] if spec.eval_pessimism != d.eval_pessimism else []) + \
-        ([f"stay{spec.eval_stay}"] if spec.eval_stay != d.eval_stay else []) + \
-        (["stay" + "-".join(spec.eval_stay_phases or ("all",))] if spec.eval_stay_phases != d.eval_stay_phases else []) + \
-        (["reach" + "-".join(f"{e:g}" for e in spec.reach_speed)] if spec.reach_speed != d.reach_speed else []) + \
-        ([f"reachtop{spec.reach_top:g}"] if spec.reach_top != d.reach_top else []) + \
-        ([f"moved{spec.reach_moved:g}"] if spec.reach_moved != d.reach_moved else []) + \
-        (["diag" + "-".join(spec.diagonal)] if spec.diagonal != d.diagonal else []) + \
-        (["desc" + "-".join(spec.descend)] if spec.descend != d.descend else []) + \
-        (["commit" + ("on" if spec.commits else "off")] if spec.commits != d.commits else []) + \
-        ([f"brake{spec.lift_brake:g}"] if spec.lift_brake != d.lift_brake else []) + \
-        (["close" + ("off" if spec.lift_close is None else f"{spec.lift_close:g}")]
-         if spec.lift_close != d.lift_close else []) + \
-        ([f"closehold{spec.lift_close_hold:g}"] if spec.lift_close_hold != d.lift_close_hold else []) + \
-        (["closecap" + ("on" if spec.lift_close_cap else "off")] if spec.lift_close_cap != d.lift_close_cap else []) + \
-        ([f"holdgrip{spec.lift_hold_grip:g}"] if spec.lift_hold_grip != d.lift_hold_grip else []) + \
-        (["fingers" + "-".join(f"{e:g}" for e in spec.lift_fingers)] if spec.lift_fingers != d.lift_fingers else []) + \
-        (["offset" + "-".join(f"{e:g}" for e in spec.lift_offset)] if spec.lift_offset != d.lift_offset else []) + \
-        (["order" + ("on" if spec.recycle_order else "off")] if spec.recycle_order != d.recycle_order else []) + \
-        (["recyclereach" + ("on" if spec.recycle_reach else "off")] if spec.recycle_reach != d.recycle_reach else []) + \
-        (["atrest" + ("on" if spec.recycle_at_rest else "off")] if spec.recycle_at_rest != d.recycle_at_rest else []) + \
-        (["ty" + "-".join(f"{e:g}" for e in spec.transport_y)] if spec.transport_y != d.transport_y else []) + \
-        (["py" + "-".join(f"{e:g}" for e in spec.place_y)] if spec.place_y != d.place_y else []) + \
-        (["pby" + "-".join(f"{p}{c:g}" for p, c in spec.eval_pessimism_by)]
-         if spec.eval_pessimism_by != d.eval_pessimism_by else []) + \
-        (["pt" + "-".join(f"{p}{c:g}" for p, c in spec.eval_transition_by)]
-         if spec.eval_transition_by != d.eval_transition_by else []) + \
-        ([f"th{spec.transport_horizon}"] if spec.transport_horizon != d.transport_horizon else []) + \
-        (["retry" + ("on" if spec.retry else "off")] if spec.retry != d.retry else []) + \
-        (["authors" + ("on" if spec.authors_episode else "off")] if spec.authors_episode != d.authors_episode else []) + \
-        ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
+    parts = [pre + suffix_value(v or ("all",) if f == "eval_stay_phases" else v)
+             for f, pre in HELDOUT_SUFFIXES if (v := getattr(spec, f)) != getattr(d, f)]
+    parts += ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])
     return "heldout" + "".join("_" + p for p in parts) + ".csv"
 

@@ -3028,3 +3028,16 @@ def test_phase_steps_split_the_recorded_episodes_by_outcome_and_phase(tmp_path, 
             "(total 70)") in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["steps", "--csv", str(tmp_path / "none*.csv")])
+
+
+def test_heldout_names_write_each_setting_once_in_the_files_order():
+    from robosuite_bridge import study
+
+    assert [study.suffix_value(v) for v in (True, False, None, 0.01, 45, ("reach", "place"), (("place", 0.1), ("lift", 2.0)))] == \
+        ["on", "off", "off", "0.01", "45", "reach-place", "place0.1-lift2"]
+    for f, _ in study.HELDOUT_SUFFIXES:  # a renamed TaskSpec field fails here, not in a file name
+        assert hasattr(TASKS["can"], f), f
+    can = replace(TASKS["can"], reach_moved=0.0, eval_stay_phases=(), transport_horizon=30, place_y=(-0.2, -0.1),
+                  eval_pessimism_by=(("place", 0.1),), retry=True)
+    assert study.heldout_name("can", can, placements=(3, 1000000), upto=25000) == \
+        "heldout_stayall_moved0_py-0.2--0.1_pbyplace0.1_th30_retryon_at3-1000000_upto25000.csv"
