@@ -171,6 +171,8 @@ PHASE_OPTIONS = (
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
      "keeps the gripper opening (default: Nut on, Can and Stack off)"),
+    ("--place-grip", "place_grip", float, "CMD", "place carries the object at this gripper command (robosuite's "
+     "accumulated one, +1 closed) instead of +1, so that open parts the fingers sooner (default: none, +1)"),
     ("--place-y", "place_y", bin_edges, "E1,E2", "place's y edges (offsets from the goal, m; a leading minus "
      "needs --place-y=-0.3,...; default: its xy edges)"),
     ("--pessimism-by", "eval_pessimism_by", phase_values, "PHASE=C", "the evaluation models' c in the phases "
@@ -227,21 +229,21 @@ def phase_overrides(a) -> dict:
     return over
 
 
-ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "diagonal": (), "descend": ()}
+ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "diagonal": (), "descend": (), "place_grip": None}
 """The ``TaskSpec`` fields of the zig-zag's phases that the baseline turns off (``baseline_spec``), with their off values."""
 
 
 def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
-    are the phases' along one axis): ``reach_moved`` 0, ``diagonal`` and ``descend`` () whatever
-    the task's defaults.  Refused where ``spec`` sets those to anything but off or the task's
+    are the phases' along one axis): ``reach_moved`` 0, ``diagonal`` and ``descend`` (),
+    ``place_grip`` None whatever the task's defaults.  Refused where ``spec`` sets those to anything but off or the task's
     defaults, or ``place_commit`` other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
             any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
-        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal, --descend and --place-commit change the "
-                                 "zig-zag's episodes or phases, not the baseline's monolithic MDP")
+        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal, --descend, --place-commit and "
+                                 "--place-grip change the zig-zag's episodes or phases, not the baseline's monolithic MDP")
     return replace(spec, **ZIGZAG_ONLY)
 
 
@@ -598,7 +600,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
 HELDOUT_SUFFIXES = (
     ("raise_height", "raise"), ("eval_pessimism", "p"), ("eval_stay", "stay"), ("eval_stay_phases", "stay"),
     ("reach_speed", "reach"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("diagonal", "diag"),
-    ("descend", "desc"), ("commits", "commit"), ("lift_brake", "brake"), ("lift_close", "close"),
+    ("descend", "desc"), ("commits", "commit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
     ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("recycle_order", "order"),
     ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"),

@@ -143,6 +143,13 @@ class TaskSpec:
     authors' episode at 30,061 steps, the final models 227 / 250 there); every Can run before it: 0.
     ``TaskEnv`` refuses it for the other tasks, whose objects are still falling at the reset
     (``AT_REST_AT_RESET``)."""
+    place_grip: float | None = None
+    """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
+    (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
+    closing, robosuite's 0.2 a step, so the fingers part ``grip / 0.2 + 1`` steps after ``open``
+    begins instead of 6 (round 50: in a traced Can release the fingers held the can until the command
+    fell below 0; Panda's position actuators squeeze with ~9 N a finger at 0.2, 20 N at 1).  None: +1,
+    every run before round 50.  Not with ``servo_yaw`` (Nut's yaw servo reads the command's sign)."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
@@ -307,6 +314,11 @@ class TaskSpec:
         if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
+        if self.place_grip is not None and (isinstance(self.place_grip, bool) or not 0.0 <= self.place_grip <= 1.0
+                                            or "place" not in self.phases or self.servo_yaw):
+            raise ConfigurationError(f"task {self.name!r}: place_grip is a gripper command in [0, 1] of a place phase, "
+                                     f"not with servo_yaw; got {self.place_grip!r} (phases {list(self.phases)}, "
+                                     f"servo_yaw {self.servo_yaw})")
         if self.authors_episode and self.retry:
             raise ConfigurationError(f"task {self.name!r}: authors_episode and retry are two different episodes "
                                      "(the authors' has no reset within it); choose one")
@@ -694,6 +706,8 @@ class PlaceDiscretizer(_Phase):
     """Add the xy diagonals (``_extras``, after ``open``; ``TaskSpec.diagonal``)."""
     descend: bool = False
     """Add the descending moves (``_extras``, after ``open`` and the diagonals; ``TaskSpec.descend``)."""
+    grip: float | None = None
+    """The gripper command the closed-grip commands hold (``carry``; ``TaskSpec.place_grip``); None: +1."""
     task_reward: float = 10.0
     fall_z: float = 0.02
     horizon: int = 30
@@ -749,7 +763,8 @@ class PlaceDiscretizer(_Phase):
             if "release_at" not in ctx and self._centring(F, ctx):
                 z0 = ctx.setdefault("centre_z", F[HAND][2])
                 e = self.offset(F)[0]
-                return np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0), 1.0]
+                return self.carry(np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0),
+                                        1.0], F)
             at = ctx.setdefault("release_at", F[HAND].copy())
             if self.release_hold_gain > 0:
                 m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
@@ -758,7 +773,15 @@ class PlaceDiscretizer(_Phase):
         else:
             ctx.pop("release_at", None)
             ctx.pop("centre_z", None)
-        return m
+        return self.carry(m, F)
+
+    def carry(self, m, F):
+        """Command ``m`` with its closing gripper channel (+1) a step of robosuite's accumulated
+        command toward ``grip``: its sign, 0 (hold) within 0.1 of it; unchanged where ``grip`` is None."""
+        if self.grip is None or m[3] <= 0:
+            return m
+        e = self.grip - float(np.asarray(F).reshape(-1)[CMD])
+        return np.r_[m[:3], 0.0 if abs(e) < 0.1 else np.sign(e)]
 
     def _centring(self, F, ctx) -> bool:
         """Whether this ``open`` is a centring step (``centre_xy``), counting it."""
@@ -923,7 +946,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
-                               hold_open=spec.commits))
+                               hold_open=spec.commits, grip=spec.place_grip))
         else:
             raise ConfigurationError(f"unknown phase {p!r} in task {spec.name!r}")
     return tuple(out)

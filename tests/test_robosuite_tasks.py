@@ -3041,3 +3041,34 @@ def test_heldout_names_write_each_setting_once_in_the_files_order():
                   eval_pessimism_by=(("place", 0.1),), retry=True)
     assert study.heldout_name("can", can, placements=(3, 1000000), upto=25000) == \
         "heldout_stayall_moved0_py-0.2--0.1_pbyplace0.1_th30_retryon_at3-1000000_upto25000.csv"
+
+
+def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
+    import argparse
+
+    from robosuite_bridge import study
+    from robosuite_bridge.discretize import CMD
+
+    place = phases_for(replace(TASKS["can"], place_grip=0.2))[-1]
+    assert place.grip == 0.2 and phases_for(TASKS["can"])[-1].grip is None
+    F = np.zeros(16)
+    move = int(np.flatnonzero(~place.still)[0])
+    opened = int(np.flatnonzero(place.still)[0])
+    for cmd, g in ((1.0, -1.0), (0.8, -1.0), (0.2 + 1e-9, 0.0), (0.19999999, 0.0), (0.0, 1.0), (-0.4, 1.0)):
+        F[CMD] = cmd
+        out = place.command(move, F, {})
+        assert out[3] == g and np.array_equal(out[:3], place.moves[move][:3])
+        assert place.command(opened, F, {})[3] == -1.0  # open still opens
+    F[CMD] = 1.0
+    assert phases_for(TASKS["can"])[-1].command(move, F, {})[3] == 1.0  # off: +1, as before
+    for bad in (True, 1.5, -0.1):
+        with pytest.raises(ConfigurationError, match="place_grip"):
+            replace(TASKS["can"], place_grip=bad)
+    with pytest.raises(ConfigurationError, match="servo_yaw"):
+        replace(TASKS["nut"], place_grip=0.2)
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--place-grip", "0.2"])) == {"place_grip": 0.2}
+    assert study.heldout_name("can", replace(TASKS["can"], place_grip=0.2)) == "heldout_pgrip0.2.csv"
+    with pytest.raises(ConfigurationError, match="place-grip"):
+        study.baseline_spec("can", replace(TASKS["can"], place_grip=0.2))
