@@ -149,7 +149,7 @@ class TaskSpec:
     closing, robosuite's 0.2 a step, so the fingers part ``grip / 0.2 + 1`` steps after ``open``
     begins instead of 6 (round 50: in a traced Can release the fingers held the can until the command
     fell below 0; Panda's position actuators squeeze with ~9 N a finger at 0.2, 20 N at 1).  None: +1,
-    every run before round 50.  Not with ``servo_yaw`` (Nut's yaw servo reads the command's sign)."""
+    every run before round 50."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
@@ -315,10 +315,9 @@ class TaskSpec:
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
         if self.place_grip is not None and (isinstance(self.place_grip, bool) or not 0.0 <= self.place_grip <= 1.0
-                                            or "place" not in self.phases or self.servo_yaw):
+                                            or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_grip is a gripper command in [0, 1] of a place phase, "
-                                     f"not with servo_yaw; got {self.place_grip!r} (phases {list(self.phases)}, "
-                                     f"servo_yaw {self.servo_yaw})")
+                                     f"got {self.place_grip!r} (phases {list(self.phases)})")
         if self.authors_episode and self.retry:
             raise ConfigurationError(f"task {self.name!r}: authors_episode and retry are two different episodes "
                                      "(the authors' has no reset within it); choose one")
@@ -1591,14 +1590,15 @@ class TaskEnv:
         """A 4-D command (dx, dy, dz, gripper); with ``servo_yaw`` sent as OSC_POSE's 7-D
         (dx, dy, dz, 0, 0, rz, gripper), rz = ``yaw_servo`` to the handle while opening;
         with ``hold_yaw`` (the phase's: Nut's place, whose ``open`` releases) 0 while opening
-        and ``handle_turn`` (``TaskSpec.turn_handle``) while the grip is closed."""
+        and ``handle_turn`` (``TaskSpec.turn_handle``) while the grip is closed or held (gripper 0:
+        ``TaskSpec.place_grip``)."""
         if not self.spec.servo_yaw:
             return self.inner.step(a)
         a = np.asarray(a, dtype=np.float64)
         if not hold_yaw:
             rz = yaw_servo(*self._yaws()) if a[3] < 0 else 0.0
         else:
-            rz = handle_turn(self._yaws()[1], self.spec.turn_handle) if a[3] > 0 and self.spec.turn_handle > 0 else 0.0
+            rz = handle_turn(self._yaws()[1], self.spec.turn_handle) if a[3] >= 0 and self.spec.turn_handle > 0 else 0.0
         return self.inner.step(np.array([a[0], a[1], a[2], 0.0, 0.0, rz, a[3]]))
 
     def _obj_axis(self) -> np.ndarray:

@@ -1239,6 +1239,8 @@ def test_nut_place_holds_the_yaw_the_grasp_servoes_it():
     # in place a closed grip turns a handle pointing away (+x) sideways, slowly (turn_handle)
     env.step([0.1, 0.0, 0.0, 1.0], hold_yaw=True)
     assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, pytest.approx(0.3), 1.0]
+    env.step([0.1, 0.0, 0.0, 0.0], hold_yaw=True)  # a grip held (place_grip) turns it as a closed one
+    assert env.inner.sent.tolist() == [0.1, 0.0, 0.0, 0.0, 0.0, pytest.approx(0.3), 0.0]
     env._obj_axis = lambda: np.array([0.0, -np.sin(0.1), np.cos(0.1)])  # pitched 0.1 rad about x
     assert env.tilt() == pytest.approx(np.degrees(0.1))
     env.spec = TASKS["stack"]
@@ -3064,8 +3066,9 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
     for bad in (True, 1.5, -0.1):
         with pytest.raises(ConfigurationError, match="place_grip"):
             replace(TASKS["can"], place_grip=bad)
-    with pytest.raises(ConfigurationError, match="servo_yaw"):
-        replace(TASKS["nut"], place_grip=0.2)
+    with pytest.raises(ConfigurationError, match="place_grip"):
+        replace(TASKS["lift"], place_grip=0.2)
+    assert phases_for(replace(TASKS["nut"], place_grip=0.2))[-1].grip == 0.2
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
     assert study.phase_overrides(ap.parse_args(["--place-grip", "0.2"])) == {"place_grip": 0.2}
