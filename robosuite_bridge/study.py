@@ -132,6 +132,17 @@ def close_edge(text: str) -> float | str:
         raise ConfigurationError(f"--lift-close takes a command edge or 'off', got {text!r}") from None
 
 
+def grip_command(text: str) -> float | str:
+    """An argparse ``type`` for ``--place-grip``: a gripper command, or ``none`` (place closes with +1,
+    as every run before round 50)."""
+    if text.strip().lower() == "none":
+        return "none"
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigurationError(f"--place-grip takes a gripper command in [0, 1] or 'none', got {text!r}") from None
+
+
 def on_off(text: str) -> bool:
     """An argparse ``type``: ``on`` or ``off`` (``--lift-close-cap``)."""
     t = text.strip().lower()
@@ -171,8 +182,9 @@ PHASE_OPTIONS = (
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
      "keeps the gripper opening (default: Nut on, Can and Stack off)"),
-    ("--place-grip", "place_grip", float, "CMD", "place carries the object at this gripper command (robosuite's "
-     "accumulated one, +1 closed) instead of +1, so that open parts the fingers sooner (default: none, +1)"),
+    ("--place-grip", "place_grip", grip_command, "CMD", "place carries the object at this gripper command "
+     "(robosuite's accumulated one, +1 closed) instead of +1, so that open parts the fingers sooner (none: +1; "
+     "default: the task's, none)"),
     ("--place-y", "place_y", bin_edges, "E1,E2", "place's y edges (offsets from the goal, m; a leading minus "
      "needs --place-y=-0.3,...; default: its xy edges)"),
     ("--pessimism-by", "eval_pessimism_by", phase_values, "PHASE=C", "the evaluation models' c in the phases "
@@ -221,11 +233,14 @@ def add_phase_options(ap) -> None:
 
 def phase_overrides(a) -> dict:
     """The ``TaskSpec`` fields that ``add_phase_options``'s parsed options ``a`` set
-    (``--lift-close off``: ``lift_close`` None and, unless given, ``lift_close_hold`` 0)."""
+    (``--lift-close off``: ``lift_close`` None and, unless given, ``lift_close_hold`` 0; ``--place-grip
+    none``: ``place_grip`` None)."""
     over = {f: getattr(a, f) for _, f, *_ in PHASE_OPTIONS if getattr(a, f) is not None}
     if over.get("lift_close") == "off":
         over["lift_close"] = None
         over.setdefault("lift_close_hold", 0.0)
+    if over.get("place_grip") == "none":
+        over["place_grip"] = None
     return over
 
 

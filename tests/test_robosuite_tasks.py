@@ -3072,6 +3072,9 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
     ap = argparse.ArgumentParser()
     study.add_phase_options(ap)
     assert study.phase_overrides(ap.parse_args(["--place-grip", "0.2"])) == {"place_grip": 0.2}
+    assert study.phase_overrides(ap.parse_args(["--place-grip", "none"])) == {"place_grip": None}
+    with pytest.raises(ConfigurationError, match="--place-grip takes"):
+        study.grip_command("tight")
     assert study.heldout_name("can", replace(TASKS["can"], place_grip=0.2)) == "heldout_pgrip0.2.csv"
     with pytest.raises(ConfigurationError, match="place-grip"):
         study.baseline_spec("can", replace(TASKS["can"], place_grip=0.2))
