@@ -349,3 +349,39 @@ def test_only_cans_object_lies_at_rest_where_the_reset_places_it(task):
             assert moved < 0.001 if task in AT_REST_AT_RESET else moved > 0.005, (task, seed, moved)
     finally:
         env.close()
+
+
+def test_can_carried_at_place_grip_is_held_and_released_sooner():
+    """Round 50 (``TaskSpec.place_grip``): after a scripted lift, place's ``+y*1`` carries the can
+    as before with the grip stepped down to 0.2 (the hand - can offset moves under 5 mm), and its
+    ``open`` parts the fingers (by 1 mm) in 3 steps, against 6 from the closed grip's +1."""
+    from dataclasses import replace
+
+    from robosuite_bridge.diagnose import scripted_lift
+    from robosuite_bridge.discretize import CMD, HAND, W
+    from robosuite_bridge.tasks import OBJ, TASKS, TaskEnv, phases_for
+
+    env = TaskEnv("can", 0)
+    parted = {}
+    try:
+        for grip in (None, 0.2):
+            lift, place = phases_for(replace(TASKS["can"], place_grip=grip))[1::2]
+            assert scripted_lift(env, [7, 2_000_000], lift, ["up1/close"])
+            names = [place.action_name(a) for a in range(place.n_actions)]
+            F = env.feature_vector()
+            off0, ctx = F[HAND] - F[OBJ], {}
+            for _ in range(8):
+                env.step(place.command(names.index("+y*1"), F, ctx))
+                F = env.feature_vector()
+            assert np.linalg.norm(F[HAND] - F[OBJ] - off0) < 0.005, grip
+            assert F[CMD] == pytest.approx(1.0 if grip is None else 0.2), grip
+            w0 = F[W]
+            for k in range(1, 9):
+                env.step(place.command(names.index("open"), F, ctx))
+                F = env.feature_vector()
+                if F[W] > w0 + 0.001:
+                    break
+            parted[grip] = k
+    finally:
+        env.close()
+    assert parted == {None: 6, 0.2: 3}
