@@ -375,13 +375,11 @@ def test_can_carried_at_place_grip_is_held_and_released_sooner():
                 F = env.feature_vector()
             assert np.linalg.norm(F[HAND] - F[OBJ] - off0) < 0.005, grip
             assert F[CMD] == pytest.approx(1.0 if grip is None else 0.2), grip
-            w0 = F[W]
-            for k in range(1, 9):
+            w0, parted[grip] = F[W], 0
+            while F[W] <= w0 + 0.001 and parted[grip] < 8:
                 env.step(place.command(names.index("open"), F, ctx))
                 F = env.feature_vector()
-                if F[W] > w0 + 0.001:
-                    break
-            parted[grip] = k
+                parted[grip] += 1
     finally:
         env.close()
     assert parted == {None: 6, 0.2: 3}
