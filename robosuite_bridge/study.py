@@ -121,26 +121,25 @@ def bin_edges(text: str) -> tuple[float, ...]:
         raise ConfigurationError(f"bin edges must be comma-separated numbers, got {text!r}") from None
 
 
-def close_edge(text: str) -> float | str:
-    """An argparse ``type`` for ``--lift-close``: a command edge, or ``off`` (no in-place close,
-    and so no height hold: how the runs before Can's fix 33 were made)."""
-    if text.strip().lower() == "off":
-        return "off"
-    try:
-        return float(text)
-    except ValueError:
-        raise ConfigurationError(f"--lift-close takes a command edge or 'off', got {text!r}") from None
+def number_or(name: str, word: str, option: str, what: str):
+    """An argparse ``type`` called ``name`` (argparse's usage error names it) for ``option``: a number
+    (``what``), or ``word``, returned as it is for ``phase_overrides`` to map; anything else an error
+    naming the option."""
+    def parse(text: str) -> float | str:
+        if text.strip().lower() == word:
+            return word
+        try:
+            return float(text)
+        except ValueError:
+            raise ConfigurationError(f"{option} takes {what} or '{word}', got {text!r}") from None
+    parse.__name__ = parse.__qualname__ = name
+    return parse
 
 
-def grip_command(text: str) -> float | str:
-    """An argparse ``type`` for ``--place-grip``: a gripper command, or ``none`` (place closes with +1,
-    as every run before round 50)."""
-    if text.strip().lower() == "none":
-        return "none"
-    try:
-        return float(text)
-    except ValueError:
-        raise ConfigurationError(f"--place-grip takes a gripper command in [0, 1] or 'none', got {text!r}") from None
+close_edge = number_or("close_edge", "off", "--lift-close", "a command edge")
+"""``--lift-close``: ``off`` is no in-place close, and so no height hold (the runs before Can's fix 33)."""
+grip_command = number_or("grip_command", "none", "--place-grip", "a gripper command in [0, 1]")
+"""``--place-grip``: ``none`` is place closing with +1 (every run before round 50)."""
 
 
 def on_off(text: str) -> bool:
