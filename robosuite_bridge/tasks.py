@@ -146,10 +146,11 @@ class TaskSpec:
     place_grip: float | None = None
     """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
-    closing, robosuite's 0.2 a step, so the fingers part ``grip / 0.2 + 1`` steps after ``open``
-    begins instead of 6 (round 50: in a traced Can release the fingers held the can until the command
-    fell below 0; Panda's position actuators squeeze with ~9 N a finger at 0.2, 20 N at 1).  None: +1,
-    every run before round 50."""
+    closing, robosuite's 0.2 a step, so the fingers part sooner after ``open`` begins: from 0.2 in 3
+    steps, against 6 from +1 (round 50, tests/test_robosuite_sim.py; in a traced Can release the fingers
+    held the can until the command fell below 0).  None: +1, every run before round 50.  Can, an option:
+    at evaluation only on the default's models 961 / 1,000 in the authors' episode against 908; trained,
+    seeds 47-51 225 / 250 against 227, fresh seeds 52-56 237 against 222 (round 50: not confirmed)."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
