@@ -62,6 +62,7 @@ nav:
       - Round 48: rounds/round_48.md
       - Round 49: rounds/round_49.md
       - Round 50: rounds/round_50.md
+      - Round 51: rounds/round_51.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
