@@ -210,7 +210,11 @@ class ReachDiscretizer:
     """Prior (exploration only): expected offset change per unit command, m (measured ~0.02-0.04)."""
     speed_edges: tuple[float, ...] = ()
     """Optional 4th axis: hand speed ||v|| (m/s) bins; the goal then also needs the lowest bin
-    (the arm's velocity is hidden state of the OSC dynamics; see docs)."""
+    (the arm's velocity is hidden state of the OSC dynamics; see docs), unless not ``speed_goal``."""
+    speed_goal: bool = True
+    """With ``speed_edges``: False folds the goal box's cells of every speed into ``goal_cell`` (the
+    lowest bin's), so reached is the offset box alone and the axis only tells the other cells apart
+    (``TaskSpec.reach_rest``)."""
     include_stay: bool = False
     """Add the action 'stay' (zero displacement: the controller brakes)."""
     nominal_speed: float = 0.2
@@ -261,8 +265,18 @@ class ReachDiscretizer:
             return self.offset(F)
         return np.column_stack([self.offset(F), hand_speed(F, 3, "speed_edges")])
 
+    def state_cells(self, x) -> np.ndarray:
+        """The cells of continuous reach states (rows of ``state``), the goal box folded into
+        ``goal_cell`` at every speed unless ``speed_goal``."""
+        c = self.grid.cells(x)
+        if self.speed_edges and not self.speed_goal:
+            at_rest = np.array(x, dtype=np.float64)
+            at_rest[:, 3] = 0.0
+            c = np.where(self.grid.cells(at_rest) == self.goal_cell, self.goal_cell, c)
+        return c
+
     def cells(self, F) -> np.ndarray:
-        return self.grid.cells(self.state(F))
+        return self.state_cells(self.state(F))
 
     @property
     def goal_cell(self) -> int:

@@ -108,7 +108,7 @@ def reach_prior(r: ReachDiscretizer):
     if r.speed_edges:
         speed = np.broadcast_to(r.nominal_speed * np.abs(moves).max(axis=1), nxt.shape[:2]).reshape(-1, 1)
         x = np.hstack([x, speed])
-    c2 = r.grid.cells(x).reshape(nxt.shape[:2])
+    c2 = r.state_cells(x).reshape(nxt.shape[:2])
     rew = (np.linalg.norm(centers, axis=1)[:, None] - np.linalg.norm(nxt, axis=2)
            + r.task_reward * (c2 == r.goal_cell))
     return ("nominal", c2, rew)

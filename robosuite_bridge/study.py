@@ -168,6 +168,8 @@ PHASE_OPTIONS = (
      "column (default: the task's: Lift and Stack 0.04, Nut 0.08, Can 0.20); Lift run with Can's 0.20 gives the "
      "samples Can's reuse needs"),
     ("--reach-speed", "reach_speed", bin_edges, "E1,E2", "reach's hand-speed edges (m/s)"),
+    ("--reach-rest", "reach_rest", float, "V", "reach's cells split by the hand's speed at V m/s, reached at any "
+     "speed: a hand at rest against the object is told from one arriving (default 0: off)"),
     ("--reach-top", "reach_top", float, "DZ", "the top of reached's z window, m above the grasp point "
      "(default: the task's, Can 0.02 since fix 39, where a hand resting on bin 1's wall stops over the can; the others 0.01)"),
     ("--diagonal", "diagonal", phase_names, "PHASE,PHASE", "the phases (reach, transport, place) whose actions "
@@ -243,20 +245,20 @@ def phase_overrides(a) -> dict:
     return over
 
 
-ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "diagonal": (), "descend": (), "place_grip": None}
+ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "reach_rest": 0.0, "diagonal": (), "descend": (), "place_grip": None}
 """The ``TaskSpec`` fields of the zig-zag's phases that the baseline turns off (``baseline_spec``), with their off values."""
 
 
 def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
-    are the phases' along one axis): ``reach_moved`` 0, ``diagonal`` and ``descend`` (),
+    are the phases' along one axis): ``reach_moved`` and ``reach_rest`` 0, ``diagonal`` and ``descend`` (),
     ``place_grip`` None whatever the task's defaults.  Refused where ``spec`` sets those to anything but off or the task's
     defaults, or ``place_commit`` other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
             any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
-        raise ConfigurationError("--authors-episode, --reach-moved, --diagonal, --descend, --place-commit and "
+        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --diagonal, --descend, --place-commit and "
                                  "--place-grip change the zig-zag's episodes or phases, not the baseline's monolithic MDP")
     return replace(spec, **ZIGZAG_ONLY)
 
@@ -613,7 +615,7 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
 
 HELDOUT_SUFFIXES = (
     ("raise_height", "raise"), ("eval_pessimism", "p"), ("eval_stay", "stay"), ("eval_stay_phases", "stay"),
-    ("reach_speed", "reach"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("diagonal", "diag"),
+    ("reach_speed", "reach"), ("reach_rest", "rest"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("diagonal", "diag"),
     ("descend", "desc"), ("commits", "commit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
     ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("recycle_order", "order"),

@@ -110,6 +110,12 @@ class TaskSpec:
     reach_speed: tuple[float, ...] = ()
     """Reach's hand-speed edges (``ReachDiscretizer.speed_edges``, with its ``stay`` action): the
     interface ``reached`` then also needs the hand slower than the first edge.  () : none."""
+    reach_rest: float = 0.0
+    """> 0: reach's cells are split by the hand's speed at this edge (m/s; ``ReachDiscretizer.speed_edges``
+    with ``speed_goal`` False, no ``stay``): a hand at rest, blocked by the object or the table, is told
+    from one arriving, and reached stays the offset box at any speed.  Round 51: within 2 cm of Nut's
+    grasp point, round 48's training steps from a hand below 0.02 m/s stayed in their cell 72-89% of the
+    time (seeds 15-19), from a faster one 32-42%.  0: off (every run before round 51).  Not with ``reach_speed``."""
     reach_top: float = 0.01
     """The top of the reached box's z window (m above the grasp point; ``discretize.reach_edges_z``):
     reached is dz in [-0.01, reach_top).  Can's is 0.02 (fix 39, round 28): an open hand lowered
@@ -284,6 +290,9 @@ class TaskSpec:
         if list(self.reach_speed) != sorted(set(self.reach_speed)) or any(e <= 0 for e in self.reach_speed):
             raise ConfigurationError(f"task {self.name!r}: reach_speed must be increasing positive edges (m/s), "
                                      f"got {self.reach_speed!r}")
+        if isinstance(self.reach_rest, bool) or not 0.0 <= self.reach_rest < 1.0 or (self.reach_rest and self.reach_speed):
+            raise ConfigurationError(f"task {self.name!r}: reach_rest is a hand-speed edge in [0, 1) m/s, not with "
+                                     f"reach_speed, got {self.reach_rest!r} (reach_speed {self.reach_speed!r})")
         reach_edges_z(self.reach_top)  # validates it
         if self.transport_y and "transport" not in self.phases:
             raise ConfigurationError(f"task {self.name!r} has no transport phase for transport_y {self.transport_y!r}")
@@ -909,8 +918,9 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
         if p in over:
             out.append(over[p])
         elif p == "reach":
-            out.append(ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(spec.reach_top), speed_edges=spec.reach_speed,
-                                                   include_stay=bool(spec.reach_speed),
+            out.append(ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(spec.reach_top),
+                                                   speed_edges=spec.reach_speed or (spec.reach_rest,) * bool(spec.reach_rest),
+                                                   include_stay=bool(spec.reach_speed), speed_goal=not spec.reach_rest,
                                                    diagonal="reach" in spec.diagonal,
                                                    descend="reach" in spec.descend),
                                   fail_moved=spec.reach_moved or None))

@@ -2325,6 +2325,42 @@ def test_reach_speed_makes_reached_need_a_slow_hand():
             replace(can, reach_speed=bad)
 
 
+def test_reach_rest_splits_the_cells_by_speed_but_reached_is_the_box_at_any_speed():
+    """``TaskSpec.reach_rest`` (round 51): reach's cells gain a two-bin hand-speed axis (no ``stay``),
+    so a hand at rest beside the grasp point is a cell of its own; a hand in the goal box is reached
+    moving or not (one goal cell), in the cells and in the exploration prior alike."""
+    from robosuite_bridge.loop import reach_prior
+    from robosuite_bridge.study import ZIGZAG_ONLY, baseline_spec, heldout_name
+
+    nut = TASKS["nut"]
+    rest = replace(nut, reach_rest=0.02)
+    r, r0 = phases_for(rest)[0], phases_for(nut)[0]
+    assert r.d.speed_edges == (0.02,) and not r.d.speed_goal and r0.d.speed_edges == ()
+    assert r.n_actions == r0.n_actions and r.n_cells == 2 * r0.n_cells
+    still = fv([0, 0, TABLE + 0.02], [0, 0, TABLE + 0.02])
+    moving = still.copy()
+    moving[9:12] = (0.05, 0.0, -0.04)  # ||v|| 0.064 m/s
+    assert r.goal(still)[0] and r.goal(moving)[0] and r.terminal_cells() == (int(r.cells(moving)[0]),)
+    beside_still, beside_moving = still.copy(), moving.copy()
+    beside_still[0] = beside_moving[0] = 0.015  # 1.5 cm from the grasp point in x: outside the box
+    c_still, c_moving = int(r.cells(beside_still)[0]), int(r.cells(beside_moving)[0])
+    assert c_still != c_moving and r0.cells(beside_still)[0] == r0.cells(beside_moving)[0]
+    assert r.d.goal_cell not in (c_still, c_moving)
+    # the prior's moves arrive moving; those into the box enter the goal cell from both speeds' cells
+    _, c2, _ = reach_prior(r.d)
+    _, c20, _ = reach_prior(r0.d)
+    assert (c2 == r.d.goal_cell).sum() == 2 * (c20 == r0.d.goal_cell).sum() > 0
+    assert heldout_name("nut", rest) == "heldout_rest0.02.csv" and heldout_name("nut", nut) == "heldout.csv"
+    assert ZIGZAG_ONLY["reach_rest"] == 0.0
+    with pytest.raises(ConfigurationError, match="reach-rest"):
+        baseline_spec("nut", rest)
+    for bad in (-0.01, 1.0, True):
+        with pytest.raises(ConfigurationError, match="reach_rest"):
+            replace(nut, reach_rest=bad)
+    with pytest.raises(ConfigurationError, match="reach_rest"):
+        replace(nut, reach_rest=0.02, reach_speed=(0.06,))
+
+
 def test_estimate_refuses_actions_outside_the_phase():
     """An action index past the phase's actions (samples of a reach with ``stay`` read by one
     without) would fold into the next cell's pairs: a clear error naming it instead."""
