@@ -43,6 +43,9 @@
     python benchmarks/robosuite_diagnose.py pushed --out DIR --task can --seeds 5 --seed0 35 [--dist 0.01]
     # what each action of a phase covers: the hand's median displacement per step in the runs' samples
     python benchmarks/robosuite_diagnose.py hand --out DIR --task can --seeds 5 --seed0 47 --phase 0 --descend reach,place
+    # reach's steps from a hand near the grasp point and outside reached, at rest (below --speed m/s) or moving:
+    # how often each stayed in its offset cell, entered reached (why --reach-rest; round 51)
+    python benchmarks/robosuite_diagnose.py rest --out DIR --task nut --seeds 5 --seed0 15 --diagonal reach,place
     # where the final models' recorded evaluation episodes spent their steps, by phase, per task, method and outcome
     # (CSV globs, as robosuite_study.py --paired reads them: heldout*.csv every row, a curve.csv its last checkpoint)
     python benchmarks/robosuite_diagnose.py steps --csv "DIR*/*/*/heldout*.csv"
@@ -64,7 +67,7 @@
     python benchmarks/robosuite_diagnose.py moves --out DIR --task can --seeds 5 --seed0 25 --phase 3 \
         --action +y*1 --rows z=0.85,0.9,0.94,0.98,1.05 --cols y=0.15,0.2,0.24,0.27,0.3
 
-``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``motion``, ``values``, ``moves`` and ``pushed`` read samples
+``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``motion``, ``values``, ``moves``, ``pushed`` and ``rest`` read samples
 only, ``steps`` the study's CSVs (no simulator); ``trace``, ``drop``,
 ``grasp`` and ``descend`` run robosuite.
 """
@@ -102,6 +105,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     release_ends,
     release_offsets,
     release_table,
+    resting_steps,
     scripted_descent,
     scripted_grasp,
     scripted_lift,
@@ -132,7 +136,7 @@ def _outcome_text(kind: str, c: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
-                                     "outcomes", "motion", "values", "moves", "hand", "pushed", "steps"))
+                                     "outcomes", "motion", "values", "moves", "hand", "pushed", "rest", "steps"))
     ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -192,6 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--source", choices=("own", "lift"), default="own",
                     help="pairs: the run's own samples, or the Lift samples it recycles (binned by its cells)")
     ap.add_argument("--dist", type=float, default=0.01, help="pushed: the object's distance from its start (m)")
+    ap.add_argument("--speed", type=float, default=0.02, help="rest: a hand slower than this (m/s) is at rest")
+    ap.add_argument("--near", type=float, default=0.02, help="rest: the steps from within this (m, each axis) of the grasp point")
     ap.add_argument("--csv", default=None, metavar="GLOB,...", help="steps: comma-separated globs of the study's CSVs")
     a = ap.parse_args(argv)
     if a.what == "steps":
@@ -307,6 +313,16 @@ def main(argv=None) -> int:
         for r in object_moves(data, i, P.moves[names[a.action]], names[a.action], *bins):
             print(f"  {rq} [{r[rq][0]:g}, {r[rq][1]:g}) {cq} [{r[cq][0]:g}, {r[cq][1]:g}): n={r['n']:5d} "
                   f"median {1000 * r['median']:5.1f} mm")
+        return 0
+    if a.what == "rest":
+        if not (0 < a.speed < 1 and 0 < a.near < 0.1):
+            ap.error(f"rest needs --speed in (0, 1) m/s and --near in (0, 0.1) m, got {a.speed!r}, {a.near!r}")
+        print(f"{a.task}/{a.method}: reach's steps from within {a.near:g} m of the grasp point, outside reached; "
+              f"at rest below {a.speed:g} m/s")
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            for r in resting_steps(samples(seed), phases[0], a.speed, a.near):
+                print(f"  seed {seed} {r['hand']:>7s}: n={r['n']:5d} stayed in their cell {r['stayed']:.2f}, entered "
+                      f"reached {r['entered']:.2f}, median move {r['moved_mm']:.1f} mm")
         return 0
     if a.what == "pushed":
         if not 0 < a.dist < 1:

@@ -6,6 +6,8 @@ release can succeed at all)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from catmdp.errors import ConfigurationError
@@ -153,6 +155,27 @@ def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01) -> dict:
     rows = np.flatnonzero(far)
     _, once = np.unique(ep[rows], return_index=True)
     return {"phases": int(len(np.unique(ep[inside]))), "pushed": int(len(once)), "rows": rows[once]}
+
+
+def resting_steps(data: TaskSamples, reach, speed: float = 0.02, near: float = 0.02) -> list[dict]:
+    """Round 51 (``TaskSpec.reach_rest``): the reach steps (phase 0, ``reach`` its ``ReachPhase``) from a hand
+    within ``near`` m of the grasp point in each axis and outside reached, split by the hand's speed before
+    the step (below ``speed`` m/s: at rest).  Per split: n, the fraction that stayed in their offset cell
+    (the speed axis aside) and the fraction that entered reached."""
+    d = data.select(data.phase == 0)
+    off, off2 = reach.d.offset(d.F), reach.d.offset(d.F2)
+    box = replace(reach.d, speed_edges=())
+    inside = (np.abs(off).max(axis=1) < near) & ~reach.goal(d.F)
+    slow = hand_speed(d.F, 3, "resting_steps") < speed
+    stayed = box.cells(d.F) == box.cells(d.F2)
+    entered = reach.goal(d.F2)
+    out = []
+    for name, m in (("at rest", inside & slow), ("moving", inside & ~slow)):
+        n = int(m.sum())
+        out.append({"hand": name, "n": n, "stayed": float(stayed[m].mean()) if n else float("nan"),
+                    "entered": float(entered[m].mean()) if n else float("nan"),
+                    "moved_mm": float(np.median(np.linalg.norm(off2[m] - off[m], axis=1)) * 1000) if n else float("nan")})
+    return out
 
 
 MOTIONS = ("closing", "still", "opening")

@@ -2361,6 +2361,35 @@ def test_reach_rest_splits_the_cells_by_speed_but_reached_is_the_box_at_any_spee
         replace(nut, reach_rest=0.02, reach_speed=(0.06,))
 
 
+def test_resting_steps_split_reach_near_the_grasp_point_by_the_hand_s_speed():
+    """``diagnose.resting_steps`` (``robosuite_diagnose.py rest``, round 51): only reach steps from within
+    ``near`` of the grasp point and outside reached count; a hand below ``speed`` is at rest; stayed is
+    the offset cell unchanged (whatever the run's speed axis), entered is reached after the step."""
+    from robosuite_bridge.diagnose import resting_steps
+
+    def row(hand, v, hand2, phase=0):
+        f = fv(hand, [0, 0, TABLE + 0.02])
+        f[9:12] = v
+        return f, fv(hand2, [0, 0, TABLE + 0.02]), phase
+
+    z = TABLE + 0.02
+    rows = [row([0.015, 0, z], (0, 0, 0), [0.015, 0.001, z]),       # at rest, stays
+            row([0.015, 0, z], (0.01, 0, 0), [0.005, 0, z]),        # at rest (0.01 m/s), enters reached
+            row([0.015, 0, z], (0.05, 0, 0), [0.005, 0, z]),        # moving, enters reached
+            row([0.015, 0, z], (0.05, 0, 0), [0.016, 0, z]),        # moving, stays
+            row([0.015, 0, z], (0.05, 0, 0), [0.016, 0, z], 1),     # not reach: left out
+            row([0.04, 0, z], (0, 0, 0), [0.04, 0, z]),             # 4 cm away: left out
+            row([0.0, 0, z], (0, 0, 0), [0.0, 0, z])]               # in reached already: left out
+    F, F2, ph = map(np.array, zip(*rows))
+    n = len(ph)
+    d = TaskSamples(F, F2, ph.astype(np.int8), np.zeros(n, np.int16), np.zeros(n, bool), np.zeros(n, np.int64))
+    for spec in (TASKS["nut"], replace(TASKS["nut"], reach_rest=0.02)):
+        rest, moving = resting_steps(d, phases_for(spec)[0], speed=0.02, near=0.02)
+        assert (rest["hand"], rest["n"], rest["stayed"], rest["entered"]) == ("at rest", 2, 0.5, 0.5)
+        assert (moving["n"], moving["stayed"], moving["entered"]) == (2, 0.5, 0.5)
+    assert resting_steps(d, phases_for(TASKS["nut"])[0], speed=0.005)[0]["n"] == 1
+
+
 def test_estimate_refuses_actions_outside_the_phase():
     """An action index past the phase's actions (samples of a reach with ``stay`` read by one
     without) would fold into the next cell's pairs: a clear error naming it instead."""
