@@ -139,7 +139,8 @@ def number_or(name: str, word: str, option: str, what: str):
 close_edge = number_or("close_edge", "off", "--lift-close", "a command edge")
 """``--lift-close``: ``off`` is no in-place close, and so no height hold (the runs before Can's fix 33)."""
 grip_command = number_or("grip_command", "none", "--place-grip", "a gripper command in [0, 1]")
-"""``--place-grip``: ``none`` is place closing with +1 (every run before round 50)."""
+"""``--place-grip``: ``none`` is place closing with +1 (the other tasks' default; every Can run before round 51
+but round 50's trained draws)."""
 
 
 def on_off(text: str) -> bool:
@@ -253,7 +254,7 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
     are the phases' along one axis): ``reach_moved`` and ``reach_rest`` 0, ``diagonal`` and ``descend`` (),
-    ``place_grip`` None whatever the task's defaults.  Refused where ``spec`` sets those to anything but off or the task's
+    ``place_grip`` None whatever the task's defaults (Can's reach_moved since round 48, its place_grip since 51).  Refused where ``spec`` sets those to anything but off or the task's
     defaults, or ``place_commit`` other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \

@@ -154,9 +154,11 @@ class TaskSpec:
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
     closing, robosuite's 0.2 a step, so the fingers part sooner after ``open`` begins: from 0.2 in 3
     steps, against 6 from +1 (round 50, tests/test_robosuite_sim.py; in a traced Can release the fingers
-    held the can until the command fell below 0).  None: +1, every run before round 50.  Can, an option:
-    at evaluation only on the default's models 961 / 1,000 in the authors' episode against 908; trained,
-    seeds 47-51 225 / 250 against 227, fresh seeds 52-56 237 against 222 (round 50: not confirmed)."""
+    held the can until the command fell below 0).  None: +1, the other tasks' default.  Can: 0.2 since
+    round 51 (confirmed there on fresh seeds 57-61: the 0.9 half in the authors' episode at 25,099 steps,
+    the final models 236 / 250 there against a fresh default's 222, one-sided McNemar p 0.006; over its
+    three trained draws 698 / 750 against 671, p 0.003); every Can run before it: None (round 50's
+    trained draws excepted: 225 / 250 against 227 on seeds 47-51, 237 against 222 on fresh 52-56)."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
@@ -359,7 +361,7 @@ TASKS = {
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
                     eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02,
-                    transport_horizon=45, reach_moved=0.01),
+                    transport_horizon=45, reach_moved=0.01, place_grip=0.2),
 }
 
 

@@ -427,13 +427,14 @@ def test_reach_moved_is_a_small_distance_of_a_first_reach_and_not_retry():
 
 def test_the_baseline_runs_without_the_zigzags_reach_failure_and_diagonals():
     """``study.baseline_spec``: the monolithic MDP has neither (every baseline run), whatever the
-    task's defaults (Can's reach_moved since round 48); set to anything else they are refused."""
+    task's defaults (Can's reach_moved since round 48, its place_grip since 51); set to anything else they
+    are refused."""
     from robosuite_bridge import study
 
     for task in TASKS:
         b = study.baseline_spec(task, TASKS[task])
         assert b.reach_moved == 0.0 and b.diagonal == () and b.commits == TASKS[task].commits
-        assert b == replace(TASKS[task], reach_moved=0.0, diagonal=())
+        assert b == replace(TASKS[task], reach_moved=0.0, diagonal=(), place_grip=None)
         assert study.baseline_spec(task, b) == b  # given off explicitly
     assert study.baseline_spec("can", TASKS["can"]) != TASKS["can"]
     for bad in (replace(TASKS["can"], reach_moved=0.02), replace(TASKS["can"], diagonal=("place",)),
@@ -3116,8 +3117,10 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
     from robosuite_bridge import study
     from robosuite_bridge.discretize import CMD
 
-    place = phases_for(replace(TASKS["can"], place_grip=0.2))[-1]
-    assert place.grip == 0.2 and phases_for(TASKS["can"])[-1].grip is None
+    off = replace(TASKS["can"], place_grip=None)  # every Can run before round 51 (round 50's trained draws excepted)
+    place = phases_for(TASKS["can"])[-1]  # Can's default since round 51
+    assert place.grip == 0.2 and phases_for(off)[-1].grip is None
+    assert TASKS["can"].place_grip == 0.2 and all(TASKS[t].place_grip is None for t in ("lift", "stack", "nut"))
     F = np.zeros(16)
     move = int(np.flatnonzero(~place.still)[0])
     opened = int(np.flatnonzero(place.still)[0])
@@ -3127,7 +3130,7 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
         assert out[3] == g and np.array_equal(out[:3], place.moves[move][:3])
         assert place.command(opened, F, {})[3] == -1.0  # open still opens
     F[CMD] = 1.0
-    assert phases_for(TASKS["can"])[-1].command(move, F, {})[3] == 1.0  # off: +1, as before
+    assert phases_for(off)[-1].command(move, F, {})[3] == 1.0  # off: +1, as before
     for bad in (True, 1.5, -0.1):
         with pytest.raises(ConfigurationError, match="place_grip"):
             replace(TASKS["can"], place_grip=bad)
@@ -3140,6 +3143,9 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
     assert study.phase_overrides(ap.parse_args(["--place-grip", "none"])) == {"place_grip": None}
     with pytest.raises(ConfigurationError, match="--place-grip takes"):
         study.grip_command("tight")
-    assert study.heldout_name("can", replace(TASKS["can"], place_grip=0.2)) == "heldout_pgrip0.2.csv"
+    assert study.heldout_name("can", TASKS["can"]) == "heldout.csv"
+    assert study.heldout_name("can", off) == "heldout_pgripoff.csv"  # an earlier Can run's, repeated
+    assert study.heldout_name("nut", replace(TASKS["nut"], place_grip=0.2)) == "heldout_pgrip0.2.csv"
+    assert study.baseline_spec("can", TASKS["can"]).place_grip is None  # the task's default: off for the baseline
     with pytest.raises(ConfigurationError, match="place-grip"):
-        study.baseline_spec("can", replace(TASKS["can"], place_grip=0.2))
+        study.baseline_spec("can", replace(TASKS["can"], place_grip=0.5))
