@@ -385,7 +385,7 @@ def main(argv=None) -> int:
     try:
         rows = trace_failures(env, phases, data, i, a.episodes, at,
                               pessimism=spec.pessimism, last=a.last, sources=sources(a.seed), retry=spec.retry,
-                              every=a.every == "on")
+                              every=a.every == "on", authors=spec.authors)
     finally:
         env.close()
     for r in rows:

@@ -357,7 +357,7 @@ def lift_table(starts: dict, rows=("speed", (0.03, 0.06)), cols=("dz", (0.0, 0.0
 
 def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, placements, gamma: float = 0.95,
                    pessimism: Pessimism = NO_PESSIMISM, last: int = 20, sources=None, retry=False,
-                   every: bool = False) -> list[dict]:
+                   every: bool = False, authors=None) -> list[dict]:
     """Run the evaluated policy (``study.evaluate``'s) on ``n_eps`` placements ``[p0, p1 +
     j]``; for each episode the outcome, where ``phase`` first commanded ``open`` (no hand
     motion: ``release``, the object - goal offset, the env's ``yaw_error`` and ``tilt`` if it
@@ -365,7 +365,8 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     width and command, cell, action, that pair's sample count ``n``, the fraction of its
     samples that stayed in the cell, and the model's value.  ``sources``: the per-phase model
     sources of a reuse or recycle run (``study.sources_for``; None: compositional); ``retry``:
-    ``run_task_episode``'s (``TaskSpec.retry``); ``every``: the successes' last steps too."""
+    ``run_task_episode``'s (``TaskSpec.retry``), as ``authors`` (``TaskSpec.authors``: the authors' episode, None
+    ours); ``every``: the successes' last steps too."""
     P = phases[phase]
     still = P.still if isinstance(P, PlaceDiscretizer) else np.zeros(P.n_actions, bool)
     sources = sources or {}
@@ -399,7 +400,8 @@ def trace_failures(env, phases, data: TaskSamples, phase: int, n_eps: int, place
     for j in range(n_eps):
         steps.clear()
         release.clear()
-        s, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j], retry=retry)
+        s, ok, st, why = run_task_episode(env, phases, logged, [placements[0], placements[1] + j], retry=retry,
+                                        authors=authors)
         sent = s.action[s.phase == phase]
         out.append({"episode": j, "success": bool(ok), "reason": why, "steps": st, "release": dict(release) or None,
                     "trace": [] if ok and not every else [line(*x, int(e)) for x, e in zip(steps, sent)][max(len(steps) - last, 0):]})

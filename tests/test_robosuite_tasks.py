@@ -1899,6 +1899,7 @@ def test_lift_starts_count_the_lifts_that_lose_the_object_early_or_run_out_their
 def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path):
     from robosuite_bridge import study
     from robosuite_bridge.diagnose import trace_failures
+    from robosuite_bridge.tasks import AUTHORS_EPISODE
 
     study.run("stack", "compositional", 0, 200, tmp_path, 200, 1, env=FakeStack(), log=lambda *_: None)
     data = TaskSamples.load(tmp_path / "stack" / "compositional" / "seed_0" / "samples.npz")
@@ -1912,6 +1913,11 @@ def test_trace_failures_prints_the_failing_episodes_steps_of_one_phase(tmp_path)
     assert any(not r["success"] for r in rows), "the 200-step model should fail somewhere (else nothing is traced)"
     assert all(r["release"] is None for r in rows)  # reach has no ``open``
     quiet = trace_failures(FakeStack(), phases, data, 0, 3, (0, 1_000_000), last=0)
+    theirs = trace_failures(FakeStack(), phases, data, 0, 3, (0, 1_000_000), last=0, authors=AUTHORS_EPISODE["stack"])
+    ev = study.evaluate(FakeStack(), phases, data, {}, 0, 3, 0.95, authors=AUTHORS_EPISODE["stack"])
+    assert sum(r["success"] for r in theirs) == round(ev["success_rate"] * 3)  # the authors' episode, as evaluated
+    assert all(r["success"] or r["reason"].endswith(("_limit", "_moved")) for r in theirs)
+    assert [r["reason"] for r in theirs] != [r["reason"] for r in quiet]  # ours ends at phase horizons
     assert [r["success"] for r in quiet] == [r["success"] for r in rows] and all(r["trace"] == [] for r in quiet)
     study.run("stack", "compositional", 0, 400, tmp_path / "b", 400, 1, env=FakeStack(), log=lambda *_: None)
     data = TaskSamples.load(tmp_path / "b" / "stack" / "compositional" / "seed_0" / "samples.npz")
