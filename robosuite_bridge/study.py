@@ -254,8 +254,9 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
     are the phases' along one axis): ``reach_moved`` and ``reach_rest`` 0, ``diagonal`` and ``descend`` (),
-    ``place_grip`` None whatever the task's defaults (Can's reach_moved since round 48, its place_grip since 51).  Refused where ``spec`` sets those to anything but off or the task's
-    defaults, or ``place_commit`` other than the task's, or ``authors_episode``."""
+    ``place_grip`` None whatever the task's defaults (Can's reach_moved since round 48, its place_grip since
+    51).  Refused where ``spec`` sets those to anything but off or the task's defaults, or ``place_commit``
+    other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
             any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
