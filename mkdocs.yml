@@ -63,6 +63,7 @@ nav:
       - Round 49: rounds/round_49.md
       - Round 50: rounds/round_50.md
       - Round 51: rounds/round_51.md
+      - Round 52: rounds/round_52.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
