@@ -39,7 +39,8 @@
         --phase 0 --pairs 603:-z*1,604:-z*1 [--xy 0,0.004,0.007,0.01,0.02] [--source lift]
 
     # the authors' Can reach failure in the training samples: the reach phases (the first phase) after a step of which the object
-    # lay more than --dist m from its start; at that step the hand's offset to it and the action sent
+    # lay more than --dist m from its start (in the table's plane for the tasks whose object falls at the reset, all but can);
+    # at that step the hand's offset to it and the action sent
     python benchmarks/robosuite_diagnose.py pushed --out DIR --task can --seeds 5 --seed0 35 [--dist 0.01]
     # what each action of a phase covers: the hand's median displacement per step in the runs' samples
     python benchmarks/robosuite_diagnose.py hand --out DIR --task can --seeds 5 --seed0 47 --phase 0 --descend reach,place
@@ -124,7 +125,7 @@ from robosuite_bridge.study import (  # noqa: E402
     sources_for,
     theorem3_text,
 )
-from robosuite_bridge.tasks import OBJ, TASKS, LiftPhase, TaskSamples, check_at_rest, phases_for  # noqa: E402
+from robosuite_bridge.tasks import OBJ, TASKS, LiftPhase, TaskSamples, phases_for  # noqa: E402
 
 
 def _outcome_text(kind: str, c: dict) -> str:
@@ -327,12 +328,11 @@ def main(argv=None) -> int:
     if a.what == "pushed":
         if not 0 < a.dist < 1:
             ap.error(f"--dist is a distance in (0, 1) m, got {a.dist!r}")
-        check_at_rest(a.task, "pushed")
         pooled = [0, 0]
         offs, sent = [], Counter()
         for seed in range(a.seed0, a.seed0 + a.seeds):
             d = samples(seed)
-            r = object_pushed(d, 0, a.dist)
+            r = object_pushed(d, 0, a.dist, plane=phases[0].fail_plane)
             pooled[0] += r["phases"]
             pooled[1] += r["pushed"]
             offs.append(d.F[r["rows"]][:, HAND] - d.F[r["rows"]][:, OBJ])

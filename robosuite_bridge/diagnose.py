@@ -142,16 +142,17 @@ def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: 
     return out
 
 
-def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01) -> dict:
+def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01, plane: bool = False) -> dict:
     """The authors' Can reach failure (``tasks.AUTHORS_EPISODE``; docs, round 46) in a run's training
     samples: of the episodes that ran phase ``i``, those with a step of it after which the object lay
-    more than ``dist`` m from its position at the episode's first step.  ``{"phases", "pushed", "rows"}``,
-    rows: each pushed episode's first such sample (its index in ``data``)."""
+    more than ``dist`` m from its position at the episode's first step (in the table's plane with
+    ``plane``, ``tasks.pushed``).  ``{"phases", "pushed", "rows"}``, rows: each pushed episode's first
+    such sample (its index in ``data``)."""
     ep = data.episode
     if len(ep) and np.any(np.diff(ep) < 0):
         raise ConfigurationError("object_pushed needs the samples in episode order (a run's samples.npz)")
     inside = data.phase == i
-    far = inside & (object_moved(data)[1] > dist)
+    far = inside & (object_moved(data, plane)[1] > dist)
     rows = np.flatnonzero(far)
     _, once = np.unique(ep[rows], return_index=True)
     return {"phases": int(len(np.unique(ep[inside]))), "pushed": int(len(once)), "rows": rows[once]}

@@ -55,7 +55,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "transition_radii", "Monolithic", "TaskEnv",
-           "N_TASK_FEAT", "AUTHORS_EPISODE", "AT_REST_AT_RESET", "check_at_rest", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
+           "N_TASK_FEAT", "AUTHORS_EPISODE", "AT_REST_AT_RESET", "pushed", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
            "yaw_servo", "handle_turn"]
 
 N_TASK_FEAT = 16
@@ -147,8 +147,9 @@ class TaskSpec:
     the can 1 cm).  Not with ``retry`` (a retried reach starts from a moved object).  Can: 0.01 since
     round 48 (built in round 47; confirmed on fresh seeds 47-51 in round 48: the 0.9 half met in the
     authors' episode at 30,061 steps, the final models 227 / 250 there); every Can run before it: 0.
-    ``TaskEnv`` refuses it for the other tasks, whose objects are still falling at the reset
-    (``AT_REST_AT_RESET``)."""
+    The other tasks' objects are still falling at the reset (``AT_REST_AT_RESET``), straight down: for
+    them the push is measured in the table's plane (``ReachPhase.fail_plane``; round 52: Nut's nut falls
+    60 mm and moves 0.00 mm in x, y in its first five steps)."""
     place_grip: float | None = None
     """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
@@ -399,6 +400,7 @@ class _Phase:
     done_cell: int | None = None
     fail_cell: int | None = None
     fail_moved: float | None = None
+    fail_plane = False
     hold_yaw = False
 
     def terminal_cells(self) -> tuple:
@@ -428,6 +430,9 @@ class ReachPhase(_Phase):
     from its reset position, the authors' Can failure criterion: the episode ends (``reach_moved``,
     ``run_task_episode``) and the model's transitions that moved it enter ``fail_cell``, absorbing
     and worth 0, so the optimum pays for a push with the reached goal's value."""
+    fail_plane: bool = False
+    """With ``fail_moved``: the distance measured in the table's plane (x, y) only (``pushed``), for an
+    object that falls straight down after the reset (not ``AT_REST_AT_RESET``); False: in space."""
 
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells + (s.fail_moved is not None))
@@ -925,7 +930,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                    include_stay=bool(spec.reach_speed), speed_goal=not spec.reach_rest,
                                                    diagonal="reach" in spec.diagonal,
                                                    descend="reach" in spec.descend),
-                                  fail_moved=spec.reach_moved or None))
+                                  fail_moved=spec.reach_moved or None, fail_plane=spec.name not in AT_REST_AT_RESET))
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else
@@ -1050,7 +1055,7 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
         c2 = np.where(data.success[m], ph.done_cell, c2)
     r = ph.reward(F, F2, data.success[m])
     if ph.fail_cell is not None:  # the object moved: the reach failed (absorbing, no goal bonus)
-        before, after = (d[m] > ph.fail_moved for d in object_moved(data))
+        before, after = (d[m] > ph.fail_moved for d in object_moved(data, ph.fail_plane))
         c, c2 = np.where(before, ph.fail_cell, c), np.where(after, ph.fail_cell, c2)
         r = np.where(after, r - ph.task_reward * ph.goal(F2), r)
     return estimate(c, data.action[m], c2, r, ph.n_cells, ph.n_actions, max_denominator,
@@ -1058,14 +1063,21 @@ def phase_estimate(data: TaskSamples, i: int, ph, max_denominator=10**6,
                     stay=pessimism.stay_for(ph.name))
 
 
-def object_moved(data: TaskSamples) -> tuple[np.ndarray, np.ndarray]:
-    """Per sample, the object's distance (m) from its position at its episode's first sample (the
-    reset), before and after the step: the authors' Can reach failure (``AUTHORS_EPISODE``,
-    ``ReachPhase.fail_moved``).  A new episode starts wherever the episode index changes."""
+def pushed(delta, plane: bool = False) -> np.ndarray:
+    """The lengths of object displacements ``delta`` (rows of 3, m): in space, or in the table's plane
+    (x, y) with ``plane`` (``ReachPhase.fail_plane``)."""
+    return np.linalg.norm(np.asarray(delta, float)[..., :2 if plane else 3], axis=-1)
+
+
+def object_moved(data: TaskSamples, plane: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the object's distance (m; ``pushed``, in the plane with ``plane``) from its position
+    at its episode's first sample (the reset), before and after the step: the authors' Can reach failure
+    (``AUTHORS_EPISODE``, ``ReachPhase.fail_moved``).  A new episode starts wherever the episode index
+    changes."""
     ep = data.episode
     first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
     o = data.F[np.repeat(first, np.diff(np.append(first, len(ep))))][:, OBJ]
-    return np.linalg.norm(data.F[:, OBJ] - o, axis=1), np.linalg.norm(data.F2[:, OBJ] - o, axis=1)
+    return pushed(data.F[:, OBJ] - o, plane), pushed(data.F2[:, OBJ] - o, plane)
 
 
 def phase_data(data: TaskSamples, src, i: int, ph) -> TaskSamples:
@@ -1329,16 +1341,10 @@ AT_REST_AT_RESET = ("can",)
 Lift's and Stack's cubes are placed 1 cm up (``z_offset`` 0.01) and Nut's nut 2 cm: they are
 still falling there.  Three steps of an open hand held still, far above, move Lift's and Stack's
 cube 10.1 mm, Nut's grasp point 60 mm and Can's can 0.3 mm from where the reset placed them (five
-placements each, alike; docs round 49), so in those three every reach would count as a push."""
-
-
-def check_at_rest(task: str, what: str) -> None:
-    """A ``ConfigurationError`` naming ``what`` unless ``task`` is ``AT_REST_AT_RESET``."""
-    if task not in AT_REST_AT_RESET:
-        raise ConfigurationError(f"{what} measures the object's distance from where the reset placed it, and "
-                                 f"{task}'s object is still falling there (robosuite places it above the table: "
-                                 f"1-6 cm in its first steps), so every reach would count as a push; only "
-                                 f"{', '.join(AT_REST_AT_RESET)} has it at rest")
+placements each, alike; docs round 49), so in those three every distance in space would count as a push.
+They fall straight down (0.00 mm in x, y over their first five steps in every training episode of
+round 51's Nut seed 15 and round 52's Lift seed 57: docs round 52), so their push is measured in the
+table's plane (``ReachPhase.fail_plane``, ``pushed``)."""
 
 
 def episode_budget(phases) -> int:
@@ -1358,8 +1364,8 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, 
     reset (its own reason).  With ``authors`` (``TaskSpec.authors_episode``), no horizon or
     abort: stop at success, at ``authors.steps`` steps (``<phase>_limit``) or, in the first
     phase, when the object moved more than ``authors.reach_moved`` from its start
-    (``<phase>_moved``); without ``authors``, the first phase's ``fail_moved`` is that test,
-    before its horizon, abort and goal.  Returns (TaskSamples, success, steps, reason)."""
+    (``<phase>_moved``); without ``authors``, the first phase's ``fail_moved`` is that test (in the
+    table's plane with its ``fail_plane``), before its horizon, abort and goal.  Returns (TaskSamples, success, steps, reason)."""
     if retry and authors is not None:
         raise ConfigurationError("run_task_episode: retry and authors are two different episodes; choose one")
     env.reset(episode_seed)
@@ -1369,9 +1375,10 @@ def run_task_episode(env, phases, choose, episode_seed, record=True, episode=0, 
     success, steps, reason = False, 0, "success"
     budget, reset_at = (episode_budget(phases) if authors is None else authors.steps), -1
     start, moved = np.array(F[OBJ], float), phases[0].fail_moved if authors is None else authors.reach_moved
+    plane = authors is None and phases[0].fail_plane
     phases[0].start(F, ctx)
     while True:
-        if i == 0 and moved is not None and np.linalg.norm(F[OBJ] - start) > moved:
+        if i == 0 and moved is not None and pushed(F[OBJ] - start, plane) > moved:
             reason = f"{phases[0].name}_moved"  # the authors check it before the reach's success
             break
         while i < len(phases) - 1 and phases[i].goal(F, [False])[0]:
@@ -1551,8 +1558,6 @@ class TaskEnv:
         self.spec = spec or TASKS[task]
         if self.spec.name != task:
             raise ConfigurationError(f"TaskEnv({task!r}) was given the spec of task {self.spec.name!r}")
-        if self.spec.reach_moved:  # the simulator's objects: checked before robosuite is imported
-            check_at_rest(task, f"--reach-moved {self.spec.reach_moved:g} (TaskSpec.reach_moved)")
         from .env import EnvConfig, LiftEnv, silence_robosuite_macros
 
         silence_robosuite_macros()

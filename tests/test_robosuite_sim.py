@@ -335,8 +335,9 @@ def test_nut_seed_0_draws_the_committed_run(tmp_path):
 def test_only_cans_object_lies_at_rest_where_the_reset_places_it(task):
     """``AT_REST_AT_RESET``: after three steps of an open hand held still, far above the object, Can's
     can is within 1 mm of where the reset placed it; Lift's and Stack's cube and Nut's nut have fallen more than
-    5 mm (robosuite places them above the table), so their distance from there is no push."""
-    from robosuite_bridge.tasks import AT_REST_AT_RESET, TaskEnv
+    5 mm (robosuite places them above the table), so their distance from there is no push.  Every object
+    falls straight down: in the table's plane (``pushed``, ``ReachPhase.fail_plane``) it moved under 1 mm."""
+    from robosuite_bridge.tasks import AT_REST_AT_RESET, TaskEnv, pushed
 
     env = TaskEnv(task, 0)
     try:
@@ -345,8 +346,9 @@ def test_only_cans_object_lies_at_rest_where_the_reset_places_it(task):
             o0 = env.feature_vector()[3:6].copy()
             for _ in range(3):
                 env.step(np.array([0.0, 0.0, 0.0, -1.0]))
-            moved = float(np.linalg.norm(env.feature_vector()[3:6] - o0))
+            moved, plane = (float(pushed(env.feature_vector()[3:6] - o0, p)) for p in (False, True))
             assert moved < 0.001 if task in AT_REST_AT_RESET else moved > 0.005, (task, seed, moved)
+            assert plane < 0.001, (task, seed, plane)
     finally:
         env.close()
 

@@ -443,28 +443,53 @@ def test_the_baseline_runs_without_the_zigzags_reach_failure_and_diagonals():
             study.baseline_spec("can", bad)
 
 
-def test_reach_moved_and_pushed_are_refused_where_the_object_falls_at_the_reset(tmp_path, capsys):
-    """``check_at_rest``: ``--reach-moved`` (refused by ``TaskEnv``, before robosuite is imported) and the
-    diagnosis ``pushed`` measure the object's distance from its reset position, a push only for Can
-    (``AT_REST_AT_RESET``)."""
-    import runpy
-    from pathlib import Path
+class _Falling(FakeStack):
+    """The object is reset 6 cm up and falls straight down in two steps, as Nut's nut (round 52); it
+    slides 4 mm a step from the third step on when ``push``."""
 
-    from robosuite_bridge import study
-    from robosuite_bridge.tasks import AT_REST_AT_RESET, TaskEnv, check_at_rest
+    def __init__(self, push=False):
+        super().__init__()
+        self.push = push
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self.obj[2] += 0.06
+        self.t = 0
+
+    def step(self, a):
+        super().step(a)
+        self.t += 1
+        if not self.grasp:
+            self.obj[2] = max(self.obj[2] - 0.03, TABLE + 0.021)
+            if self.push and self.t >= 3:
+                self.obj = self.obj + np.array([0.004, 0.0, 0.0])
+
+
+def test_reach_moved_measures_the_push_in_the_plane_where_the_object_falls_at_the_reset(tmp_path):
+    """Round 52 (``ReachPhase.fail_plane``): where the object falls straight down after the reset (every
+    task but Can, ``AT_REST_AT_RESET``), ``--reach-moved`` measures the push in the table's plane, so the
+    fall alone fails no reach, in the episode, in the model and in ``pushed``; a push in x still does.
+    Measured in space (the fail_plane False of Can) the fall would fail every reach at its first step."""
+    from robosuite_bridge.diagnose import object_pushed
+    from robosuite_bridge.tasks import AT_REST_AT_RESET, object_moved, phase_estimate, pushed
 
     assert AT_REST_AT_RESET == ("can",)
-    check_at_rest("can", "x")
-    for task in ("lift", "stack", "nut"):
-        with pytest.raises(ConfigurationError, match=f"--reach-moved 0.01 .*{task}'s object is still falling"):
-            study.main(["--tasks", task, "--methods", "compositional", "--steps", "10", "--reach-moved", "0.01",
-                        "--out", str(tmp_path)])
-        with pytest.raises(ConfigurationError, match=f"--reach-moved 0.01 .*{task}'s object is still falling"):
-            TaskEnv(task, 0, replace(TASKS[task], reach_moved=0.01))
-    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
-    with pytest.raises(ConfigurationError, match="pushed .*nut's object is still falling"):
-        main(["pushed", "--task", "nut", "--out", str(tmp_path)])
-    assert not list(tmp_path.glob("*/*/seed_*"))  # nothing was run
+    assert not phases_for("can")[0].fail_plane and all(phases_for(t)[0].fail_plane for t in ("lift", "stack", "nut"))
+    assert pushed([0.0, 0.0, -0.06], plane=True) == 0.0 and pushed([0.0, 0.0, -0.06]) == pytest.approx(0.06)
+    assert pushed([[0.003, 0.004, 0.1]], plane=True) == pytest.approx([0.005])
+    ph = phases_for(replace(TASKS["nut"], reach_moved=0.01))
+    assert ph[0].fail_moved == 0.01 and ph[0].fail_plane
+    stack = phases_for(replace(TASKS["stack"], reach_moved=0.01))
+    in_space = (replace(stack[0], fail_plane=False),) + tuple(stack[1:])
+    assert _episode(in_space, lambda i, c: 0, 0, retry=False, env=_Falling())[2:] == (1, "reach_moved")
+    d, ok, n, why = _episode(stack, lambda i, c: 0, 0, retry=False, env=_Falling())
+    assert why == "reach_horizon" and n == stack[0].horizon
+    assert np.all(object_moved(d, plane=True)[1] == 0.0) and np.all(object_moved(d)[1][1:] > 0.05)
+    assert object_pushed(d, 0, 0.01, plane=True)["pushed"] == 0 and object_pushed(d, 0, 0.01)["pushed"] == 1
+    into_fail = [phase_estimate(d, 0, p[0]).counts[:, [p[0].fail_cell]].sum() for p in (stack, in_space)]
+    assert into_fail[0] == 0 and into_fail[1] == 1  # the model's absorbing cell: in space the fall enters it
+    _, ok, n, why = _episode(stack, lambda i, c: 0, 0, retry=False, env=_Falling(push=True))
+    assert (ok, n, why) == (False, 5, "reach_moved")  # 4 mm a step from the third: 1.2 cm after the fifth
 
 
 def test_reach_moved_option_reaches_training_and_evaluation(tmp_path):
@@ -2775,7 +2800,7 @@ def test_reach_top_moves_the_reached_box_top_and_nothing_else():
     for bad in (0.0, -0.01, 0.05):
         with pytest.raises(ConfigurationError, match="z top must lie in"):
             replace(can, reach_top=bad)
-    assert all(phases_for(t)[0] == ReachPhase() for t in ("lift", "stack", "nut"))  # their defaults unchanged
+    assert all(phases_for(t)[0] == ReachPhase(fail_plane=True) for t in ("lift", "stack", "nut"))  # their defaults unchanged
     assert box == ReachPhase(fail_moved=0.01) and tall == ReachPhase(ReachDiscretizer(edges_z=reach_edges_z(0.02)),
                                                                      fail_moved=0.01)  # Can's reach_moved
 
