@@ -465,7 +465,7 @@ class _Falling(FakeStack):
                 self.obj = self.obj + np.array([0.004, 0.0, 0.0])
 
 
-def test_reach_moved_measures_the_push_in_the_plane_where_the_object_falls_at_the_reset(tmp_path):
+def test_reach_moved_measures_the_push_in_the_plane_where_the_object_falls_at_the_reset():
     """Round 52 (``ReachPhase.fail_plane``): where the object falls straight down after the reset (every
     task but Can, ``AT_REST_AT_RESET``), ``--reach-moved`` measures the push in the table's plane, so the
     fall alone fails no reach, in the episode, in the model and in ``pushed``; a push in x still does.
