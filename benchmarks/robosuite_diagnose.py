@@ -102,6 +102,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     object_moves,
     object_pushed,
     pair_outcomes,
+    push_sides,
     raised_and_held,
     release_ends,
     release_offsets,
@@ -346,6 +347,16 @@ def main(argv=None) -> int:
             print(f"  at the first such step, the hand's xy distance from the object's axis (quartiles, mm) "
                   f"{q(np.hypot(off[:, 0], off[:, 1]))}, its height over the grasp point {q(off[:, 2])}")
             print("  actions: " + ", ".join(f"{n} {k}" for n, k in sent.most_common(6)))
+        if a.task == "nut":  # round 53: where, in the handle's frame (x along the nut's centre -> handle axis)
+            xs = [push_sides(samples(seed), a.dist) for seed in range(a.seed0, a.seed0 + a.seeds)]
+            x = np.concatenate([r["x"] for r in xs])
+            print(f"  in the handle's frame: {np.mean(x < 0):.0%} began on the ring's side (x < 0); their x "
+                  f"(10th, 25th, 50th, 75th, 90th percentiles, mm) "
+                  + ", ".join(f"{1000 * v:.0f}" for v in np.percentile(x, [10, 25, 50, 75, 90])))
+            for side in ("ring", "handle", "far"):
+                n = sum(r["sides"][side]["n"] for r in xs)
+                k = sum(r["sides"][side]["n"] * r["sides"][side]["pushes"] for r in xs if r["sides"][side]["n"])
+                print(f"  reach steps with the hand low and near, {side} side: {n}, of which {k / max(n, 1):.1%} began a push")
         return 0
     if a.what == "outcomes":
         pooled: dict = {}

@@ -17,11 +17,14 @@ from .samples import NO_PESSIMISM, Pessimism
 from .study import greedy_chooser, is_exploit
 from .tasks import (
     GOAL,
+    NUT_PEG_XY,
     OBJ,
     LiftPhase,
     PhaseExplorer,
     PlaceDiscretizer,
     TaskSamples,
+    handle_axis,
+    in_frame,
     object_moved,
     phase_data,
     phase_estimate,
@@ -156,6 +159,24 @@ def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01, plane: bool
     rows = np.flatnonzero(far)
     _, once = np.unique(ep[rows], return_index=True)
     return {"phases": int(len(np.unique(ep[inside]))), "pushed": int(len(once)), "rows": rows[once]}
+
+
+def push_sides(data: TaskSamples, dist: float = 0.01, low: float = 0.03, near: float = 0.10) -> dict:
+    """Round 53 (``TaskSpec.reach_frame``): Nut's reach pushes in the handle's frame (``tasks.in_frame``, x along
+    the nut's centre -> handle axis, the ring at x < 0).  ``x``: the hand's frame x (m) at each pushed episode's
+    first push step (``object_pushed``, in the plane); ``sides``: of the reach steps before any push with the hand
+    under ``low`` m above the grasp point and within ``near`` m of it in the plane, per side of the handle (x below
+    -1 cm, within 1 cm, above), how many and the fraction that began a push."""
+    x = in_frame(data.F, handle_axis(data.F, NUT_PEG_XY))[:, 0] - data.F[:, OBJ.start]
+    r = object_pushed(data, 0, dist, plane=True)
+    before, after = object_moved(data, True)
+    off = data.F[:, HAND] - data.F[:, OBJ]
+    m = (data.phase == 0) & (before <= dist) & (off[:, 2] < low) & (np.hypot(off[:, 0], off[:, 1]) < near)
+    sides = {}
+    for name, side in (("ring", x < -0.01), ("handle", np.abs(x) <= 0.01), ("far", x > 0.01)):
+        n = int((m & side).sum())
+        sides[name] = {"n": n, "pushes": float((after[m & side] > dist).mean()) if n else float("nan")}
+    return {"x": x[r["rows"]], "sides": sides}
 
 
 def resting_steps(data: TaskSamples, reach, speed: float = 0.02, near: float = 0.02) -> list[dict]:

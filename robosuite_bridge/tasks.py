@@ -56,7 +56,7 @@ from .samples import NO_PESSIMISM, Estimate, Pessimism, estimate
 __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "PlaceDiscretizer",
            "TaskSamples", "phases_for", "build_task_models", "solve_task", "transition_radii", "Monolithic", "TaskEnv",
            "N_TASK_FEAT", "AUTHORS_EPISODE", "AT_REST_AT_RESET", "pushed", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
-           "yaw_servo", "handle_turn"]
+           "yaw_servo", "handle_turn", "handle_axis", "in_frame", "NUT_PEG_XY", "REACH_FRAMES"]
 
 N_TASK_FEAT = 16
 OBJ = slice(3, 6)
@@ -150,6 +150,12 @@ class TaskSpec:
     The other tasks' objects are still falling at the reset (``AT_REST_AT_RESET``), straight down: for
     them the push is measured in the table's plane (``ReachPhase.fail_plane``; round 52: Nut's nut falls
     60 mm and moves 0.00 mm in x, y in its first five steps)."""
+    reach_frame: str = "world"
+    """Reach's frame (``ReachPhase.frame_origin``): ``world``, the offset and moves in the world's axes
+    (every run before round 53), or ``handle`` (Nut only): the offset, cells, reward, goal test and
+    moves in the handle's frame, x along the nut's centre -> handle axis, so that the nut's ring lies at
+    x < 0 whatever the yaw the reset drew (round 53: 73% of job 4's training pushes of round 52 began on
+    the ring's side).  An option, off by default."""
     place_grip: float | None = None
     """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
@@ -324,6 +330,9 @@ class TaskSpec:
                                      f"phase reach, not with retry; got {self.reach_moved!r} (phases "
                                      f"{list(self.phases)}, retry {self.retry}; Can's default is 0.01 since "
                                      "round 48: with retry give --reach-moved 0)")
+        if self.reach_frame not in REACH_FRAMES or (self.reach_frame == "handle" and self.name != "nut"):
+            raise ConfigurationError(f"task {self.name!r}: reach_frame is one of {list(REACH_FRAMES)}, handle for "
+                                     f"Nut only (its goal feature gives the handle's axis); got {self.reach_frame!r}")
         if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
@@ -355,6 +364,15 @@ class TaskSpec:
                          self.eval_transition_by)
 
 
+REACH_FRAMES = ("world", "handle")
+"""``TaskSpec.reach_frame``'s values."""
+
+NUT_PEG_XY = (0.23, -0.10)
+"""The round peg's (peg2's) xy in NutAssemblyRound's arena (m, fixed; tests/test_robosuite_sim.py): Nut's goal
+feature is it shifted by handle minus the nut's centre (``TaskEnv.feature_vector``), so goal xy minus it is the
+handle's axis (``handle_axis``)."""
+
+
 TASKS = {
     "lift": TaskSpec("lift", "Lift", ("reach", "lift"), 0.04),
     "stack": TaskSpec("stack", "Stack", ("reach", "lift", "place"), 0.04, 0.045, eval_pessimism=0.0, frontier=False),
@@ -384,6 +402,31 @@ def handle_turn(handle_yaw, limit: float, gain: float = 0.5) -> float:
     if np.cos(handle_yaw) <= 0:
         return 0.0
     return float(np.clip((np.copysign(np.pi / 2, handle_yaw) - handle_yaw) / gain, -limit, limit))
+
+
+def handle_axis(F, origin) -> np.ndarray:
+    """Unit xy rows: the handle's axis (the nut's centre -> the handle) of feature rows ``F``, read from
+    the goal feature as goal xy minus ``origin`` (``NUT_PEG_XY``).  Refused, naming the first row, where it
+    cannot be read (NaN, or under 1 cm long: not Nut's goal, which lies 6 cm from the peg)."""
+    u = np.atleast_2d(F)[:, GOAL][:, :2] - np.asarray(origin, dtype=np.float64)
+    n = np.linalg.norm(u, axis=1)
+    if (bad := ~(n > 0.01)).any():
+        i = int(np.argmax(bad))
+        raise ConfigurationError(f"the handle's axis cannot be read at feature row {i}: its goal xy minus "
+                                 f"{tuple(origin)} is {u[i].tolist()} m (Nut's goal lies 6 cm from the peg)")
+    return u / n[:, None]
+
+
+def in_frame(F, u) -> np.ndarray:
+    """Feature rows ``F`` with the hand's xy position turned about the grasp point by minus the yaw of
+    the unit rows ``u``: the hand's offset in the frame whose x axis is ``u`` (``ReachPhase.frame_origin``).
+    The other columns as they are (reach reads the hand's velocity only as a speed)."""
+    F = np.array(np.atleast_2d(F), dtype=np.float64)
+    c, s = u[:, 0], u[:, 1]
+    o = F[:, OBJ.start:OBJ.start + 2]
+    x, y = (F[:, HAND.start:HAND.start + 2] - o).T
+    F[:, HAND.start:HAND.start + 2] = o + np.column_stack([c * x + s * y, c * y - s * x])
+    return F
 
 
 # ------------------------------------------------------------- phases
@@ -433,6 +476,10 @@ class ReachPhase(_Phase):
     fail_plane: bool = False
     """With ``fail_moved``: the distance measured in the table's plane (x, y) only (``pushed``), for an
     object that falls straight down after the reset (not ``AT_REST_AT_RESET``); False: in space."""
+    frame_origin: tuple[float, float] | None = None
+    """Not None (``TaskSpec.reach_frame`` ``handle``): the phase sees the features in the handle's frame
+    (``in_frame``, the axis ``handle_axis`` of this origin) and its moves, that frame's, are turned into the
+    world's by the handle's yaw; None: the world's frame."""
 
     grid = property(lambda s: s.d.grid)
     n_cells = property(lambda s: s.d.n_cells + (s.fail_moved is not None))
@@ -449,20 +496,29 @@ class ReachPhase(_Phase):
             return kind, c2, rew
         return kind, np.vstack([c2, np.full((1, c2.shape[1]), self.fail_cell)]), np.vstack([rew, np.zeros((1, rew.shape[1]))])
 
+    def local(self, F) -> np.ndarray:
+        """The discretizer's 12 feature columns of rows ``F``, in the phase's frame (``frame_origin``)."""
+        F = np.atleast_2d(F)
+        return (F if self.frame_origin is None else in_frame(F, handle_axis(F, self.frame_origin)))[:, :12]
+
     def cells(self, F):
-        return self.d.cells(np.atleast_2d(F)[:, :12])
+        return self.d.cells(self.local(F))
 
     def command(self, a, F, ctx):
-        return self.d.command(a)
+        cmd = self.d.command(a)
+        if self.frame_origin is not None:
+            (c, s), = handle_axis(F, self.frame_origin)
+            cmd[:2] = c * cmd[0] - s * cmd[1], s * cmd[0] + c * cmd[1]
+        return cmd
 
     def action_name(self, a):
         return self.d.action_name(a)
 
     def reward(self, F, F2, succ2):
-        return self.d.reward(np.atleast_2d(F)[:, :12], np.atleast_2d(F2)[:, :12])
+        return self.d.reward(self.local(F), self.local(F2))
 
     def goal(self, F, succ=None):
-        return self.d.is_goal(np.atleast_2d(F)[:, :12])
+        return self.d.is_goal(self.local(F))
 
     def terminal_cells(self):
         return (self.d.goal_cell,)
@@ -930,7 +986,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                    include_stay=bool(spec.reach_speed), speed_goal=not spec.reach_rest,
                                                    diagonal="reach" in spec.diagonal,
                                                    descend="reach" in spec.descend),
-                                  fail_moved=spec.reach_moved or None, fail_plane=spec.name not in AT_REST_AT_RESET))
+                                  fail_moved=spec.reach_moved or None, fail_plane=spec.name not in AT_REST_AT_RESET,
+                                  frame_origin=NUT_PEG_XY if spec.reach_frame == "handle" else None))
         elif p == "lift":
             h = spec.raise_height
             out.append(LiftPhase(RaiseDiscretizer(edges_zo=raise_edges(h) if h != 0.04 else

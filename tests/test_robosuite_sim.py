@@ -112,6 +112,36 @@ def test_episode_seed_fixes_composite_sampler_placements(task):
         env.close()
 
 
+def test_nut_handle_frame_reads_the_handle_s_axis_as_the_simulator_has_it():
+    """``TaskSpec.reach_frame`` handle (round 53): the round peg lies at ``NUT_PEG_XY``, so the goal feature
+    gives the handle's axis (the nut's centre -> the handle site) as the simulator has it, and the frame's
+    offset is the hand's from the handle site along and across that axis, at the reset and after moves."""
+    from dataclasses import replace
+
+    from robosuite_bridge.tasks import NUT_PEG_XY, TASKS, TaskEnv, handle_axis, phases_for
+
+    r = phases_for(replace(TASKS["nut"], reach_frame="handle"))[0]
+    env = TaskEnv("nut", 0)
+    try:
+        for placement in ([7, 2000001], [7, 2000002]):
+            env.reset(placement)
+            e, d = env.env, env.env.sim.data
+            np.testing.assert_allclose(d.body_xpos[e.peg2_body_id][:2], NUT_PEG_XY, atol=1e-9)
+            for k in range(3):
+                nut = e.nuts[e.nut_id]
+                handle = d.site_xpos[e.sim.model.site_name2id(nut.important_sites["handle"])]
+                u = (handle - d.body_xpos[e.obj_body_id[nut.name]])[:2]
+                u /= np.linalg.norm(u)
+                F = env.feature_vector()
+                np.testing.assert_allclose(handle_axis(F, NUT_PEG_XY)[0], u, atol=1e-6)
+                off = F[:2] - handle[:2]
+                np.testing.assert_allclose(r.local(F)[0, :2] - F[3:5], [off @ u, u[0] * off[1] - u[1] * off[0]],
+                                           atol=1e-9)
+                env.step(r.command(k, F, None))
+    finally:
+        env.close()
+
+
 def test_nut_goal_is_where_a_scripted_release_places_the_nut():
     """``scripted_release`` (no model): released on the peg's axis at the place goal the nut
     goes down the peg; released 3 cm beside the axis it does not."""

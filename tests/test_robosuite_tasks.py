@@ -3180,3 +3180,107 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
     assert study.baseline_spec("can", TASKS["can"]).place_grip is None  # the task's default: off for the baseline
     with pytest.raises(ConfigurationError, match="place-grip"):
         study.baseline_spec("can", replace(TASKS["can"], place_grip=0.5))
+
+
+# ------------------------------------------------ reach in the handle's frame (round 53)
+def _nut_at(yaw, offset, hand_z=0.03, speed=(0.0, 0.0, 0.0)):
+    """A Nut feature row: the handle at (0.1, 0.05), its axis at ``yaw`` (the goal feature the peg shifted
+    by 6 cm along it), the hand at the frame offset ``offset`` (x along the axis) turned into the world."""
+    from robosuite_bridge.tasks import NUT_PEG_XY
+
+    u = np.array([np.cos(yaw), np.sin(yaw)])
+    handle = np.array([0.1, 0.05, TABLE + 0.03])
+    world = offset[0] * u + offset[1] * np.array([-u[1], u[0]])
+    F = fv(handle + np.r_[world, hand_z], handle, goal=np.r_[np.asarray(NUT_PEG_XY) + 0.06 * u, TABLE + 0.17])
+    F[9:12] = speed
+    return F
+
+
+def test_reach_in_the_handle_s_frame_is_the_world_s_turned_by_the_handle_s_yaw():
+    """``TaskSpec.reach_frame`` ``handle``: a scene turned about the handle (the hand, and the handle's axis
+    with it) has the cells, goal, reward and, turned, the moves of the scene with the axis along +x; there
+    the handle's frame is the world's, so they are the default reach's."""
+    nut = TASKS["nut"]
+    for base in (nut, replace(nut, diagonal=("reach", "place"), reach_moved=0.01), replace(nut, reach_rest=0.02)):
+        r, r0 = phases_for(replace(base, reach_frame="handle"))[0], phases_for(base)[0]
+        assert r.frame_origin is not None and r0.frame_origin is None and r.n_cells == r0.n_cells
+        rng = np.random.default_rng(0)
+        for _ in range(200):
+            yaw = rng.uniform(-np.pi, np.pi)
+            off, off2 = rng.uniform(-0.12, 0.12, 2), rng.uniform(-0.03, 0.03, 2)
+            hz, hz2 = rng.uniform(-0.03, 0.2, 2)
+            v = rng.uniform(-0.05, 0.05, 3)
+            F, F2 = _nut_at(yaw, off, hz, v), _nut_at(yaw, off2, hz2)
+            G, G2 = _nut_at(0.0, off, hz, v), _nut_at(0.0, off2, hz2)
+            assert r.cells(F)[0] == r.cells(G)[0] == r0.cells(G)[0]
+            assert r.goal(F2)[0] == r.goal(G2)[0] == r0.goal(G2)[0]
+            assert r.reward(F, F2, None)[0] == pytest.approx(r0.reward(G, G2, None)[0], abs=1e-12)
+            a = int(rng.integers(r.n_actions))
+            cmd, cmd0 = r.command(a, F, None), r0.command(a, G, None)
+            c, s = np.cos(yaw), np.sin(yaw)
+            np.testing.assert_allclose(cmd[:2], [c * cmd0[0] - s * cmd0[1], s * cmd0[0] + c * cmd0[1]], atol=1e-12)
+            np.testing.assert_array_equal(cmd[2:], cmd0[2:])
+            np.testing.assert_array_equal(r.command(a, G, None), cmd0)
+    # the goal box is the frame's: a hand at the frame's corner (9, 9) mm is reached, 12.7 mm off in world y
+    r, r0 = phases_for(replace(nut, reach_frame="handle"))[0], phases_for(nut)[0]
+    corner, far = _nut_at(np.pi / 4, (0.009, 0.009), 0.0), _nut_at(np.pi / 4, (0.05, 0.0), 0.0)
+    assert r.goal(corner)[0] and not r0.goal(corner)[0]
+    assert r.reward(far, corner, None)[0] == pytest.approx(r0.reward(far, corner, None)[0] + r.task_reward, abs=1e-12)
+    # the ring's side: a hand 4 cm behind the handle (towards the nut's centre) is x < 0 at every yaw
+    behind = {int(r.cells(_nut_at(y, (-0.04, 0.0)))[0]) for y in np.linspace(-3, 3, 13)}
+    world = {int(phases_for(nut)[0].cells(_nut_at(y, (-0.04, 0.0)))[0]) for y in np.linspace(-3, 3, 13)}
+    assert len(behind) == 1 and len(world) > 4
+
+
+def test_reach_frame_is_nut_s_option_read_from_its_goal_and_refused_elsewhere():
+    """``reach_frame``: world or handle, handle for Nut only; an axis that cannot be read from the goal
+    feature is refused naming the row; the held-out file and the baseline know the option."""
+    from robosuite_bridge.study import ZIGZAG_ONLY, baseline_spec, heldout_name
+    from robosuite_bridge.tasks import NUT_PEG_XY, handle_axis
+
+    nut = TASKS["nut"]
+    handle = replace(nut, reach_frame="handle")
+    for task in ("lift", "stack", "can"):
+        with pytest.raises(ConfigurationError, match="reach_frame"):
+            replace(TASKS[task], reach_frame="handle")
+    with pytest.raises(ConfigurationError, match="reach_frame"):
+        replace(nut, reach_frame="body")
+    F = np.vstack([_nut_at(0.3, (0.02, 0.0)), _nut_at(0.3, (0.02, 0.0))])
+    np.testing.assert_allclose(handle_axis(F, NUT_PEG_XY), [[np.cos(0.3), np.sin(0.3)]] * 2)
+    F[1, 12:14] = NUT_PEG_XY  # a goal at the peg: no axis
+    with pytest.raises(ConfigurationError, match="row 1"):
+        phases_for(handle)[0].cells(F)
+    F[1, 12] = np.nan
+    with pytest.raises(ConfigurationError, match="row 1"):
+        handle_axis(F, NUT_PEG_XY)
+    assert heldout_name("nut", handle) == "heldout_framehandle.csv" and ZIGZAG_ONLY["reach_frame"] == "world"
+    with pytest.raises(ConfigurationError, match="reach-frame"):
+        baseline_spec("nut", handle)
+
+
+def test_push_sides_reads_where_nut_s_pushes_begin_in_the_handle_s_frame():
+    """``diagnose.push_sides`` (round 53): each pushed episode's first push step gives the hand's frame x;
+    the low, near reach steps before any push are split by side of the handle, with the fraction that began a
+    push.  Episode 0 (axis yaw 2.0): the hand 4 cm behind the handle, still, then a 2 cm push; 1 (yaw -1.0):
+    the hand 3 cm past the handle, no push; 2: the hand 10 cm up, a push that no side counts."""
+    from robosuite_bridge.diagnose import push_sides
+
+    F, F2, ep = [], [], []
+    for k, (yaw, x, hz, pushes) in enumerate([(2.0, -0.04, 0.01, (0.0, 0.02)), (-1.0, 0.03, 0.0, (0.0, 0.0)),
+                                                (0.5, 0.0, 0.10, (0.02,))]):
+        moved = 0.0
+        for p in pushes:
+            f = _nut_at(yaw, (x, 0.0), hz)
+            f[3] += moved
+            f[0] += moved
+            f2 = f.copy()
+            moved += p
+            f2[3] += p
+            F.append(f), F2.append(f2), ep.append(k)
+    n = len(ep)
+    d = TaskSamples(np.array(F), np.array(F2), np.zeros(n, np.int8), np.zeros(n, np.int16), np.zeros(n, bool),
+                    np.array(ep, np.int64))
+    r = push_sides(d)
+    np.testing.assert_allclose(r["x"], [-0.04, 0.0], atol=1e-9)
+    assert r["sides"]["ring"] == {"n": 2, "pushes": 0.5}
+    assert r["sides"]["far"] == {"n": 2, "pushes": 0.0} and r["sides"]["handle"]["n"] == 0
