@@ -167,7 +167,9 @@ def push_sides(data: TaskSamples, dist: float = 0.01, low: float = 0.03, near: f
     first push step (``object_pushed``, in the plane); ``sides``: of the reach steps before any push with the hand
     under ``low`` m above the grasp point and within ``near`` m of it in the plane, per side of the handle (x below
     -1 cm, within 1 cm, above), how many and the fraction that began a push."""
-    x = in_frame(data.F, handle_axis(data.F, NUT_PEG_XY))[:, 0] - data.F[:, OBJ.start]
+    x = np.full(len(data), np.nan)
+    r0 = data.phase == 0
+    x[r0] = in_frame(data.F[r0], handle_axis(data.F[r0], NUT_PEG_XY))[:, 0] - data.F[r0, OBJ.start]
     r = object_pushed(data, 0, dist, plane=True)
     before, after = object_moved(data, True)
     off = data.F[:, HAND] - data.F[:, OBJ]

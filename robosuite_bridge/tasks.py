@@ -406,15 +406,18 @@ def handle_turn(handle_yaw, limit: float, gain: float = 0.5) -> float:
 
 def handle_axis(F, origin) -> np.ndarray:
     """Unit xy rows: the handle's axis (the nut's centre -> the handle) of feature rows ``F``, read from
-    the goal feature as goal xy minus ``origin`` (``NUT_PEG_XY``).  Refused, naming the first row, where it
-    cannot be read (NaN, or under 1 cm long: not Nut's goal, which lies 6 cm from the peg)."""
+    the goal feature as goal xy minus ``origin`` (``NUT_PEG_XY``; 6 cm long for a nut lying flat).  Where
+    it is under 1 cm long the nut stands on its edge (tilted over 80 degrees: seen in place, a nut hung on
+    the peg) and has no yaw; there the axis is the world's x, so the frame is the world's.  Refused, naming
+    the first row, where the goal feature is not a number."""
     u = np.atleast_2d(F)[:, GOAL][:, :2] - np.asarray(origin, dtype=np.float64)
-    n = np.linalg.norm(u, axis=1)
-    if (bad := ~(n > 0.01)).any():
+    if (bad := ~np.isfinite(u).all(axis=1)).any():
         i = int(np.argmax(bad))
-        raise ConfigurationError(f"the handle's axis cannot be read at feature row {i}: its goal xy minus "
-                                 f"{tuple(origin)} is {u[i].tolist()} m (Nut's goal lies 6 cm from the peg)")
-    return u / n[:, None]
+        raise ConfigurationError(f"the handle's axis cannot be read at feature row {i}: its goal xy is "
+                                 f"{np.atleast_2d(F)[i, GOAL][:2].tolist()} (a handle frame needs Nut's goal feature)")
+    n = np.linalg.norm(u, axis=1)
+    flat = n >= 0.01
+    return np.where(flat[:, None], u / np.where(flat, n, 1.0)[:, None], [1.0, 0.0])
 
 
 def in_frame(F, u) -> np.ndarray:

@@ -3233,8 +3233,9 @@ def test_reach_in_the_handle_s_frame_is_the_world_s_turned_by_the_handle_s_yaw()
 
 
 def test_reach_frame_is_nut_s_option_read_from_its_goal_and_refused_elsewhere():
-    """``reach_frame``: world or handle, handle for Nut only; an axis that cannot be read from the goal
-    feature is refused naming the row; the held-out file and the baseline know the option."""
+    """``reach_frame``: world or handle, handle for Nut only; a nut on its edge (the axis under 1 cm) is
+    seen in the world's frame; a goal feature not a number is refused naming the row; the held-out file and
+    the baseline know the option."""
     from robosuite_bridge.study import ZIGZAG_ONLY, baseline_spec, heldout_name
     from robosuite_bridge.tasks import NUT_PEG_XY, handle_axis
 
@@ -3247,9 +3248,9 @@ def test_reach_frame_is_nut_s_option_read_from_its_goal_and_refused_elsewhere():
         replace(nut, reach_frame="body")
     F = np.vstack([_nut_at(0.3, (0.02, 0.0)), _nut_at(0.3, (0.02, 0.0))])
     np.testing.assert_allclose(handle_axis(F, NUT_PEG_XY), [[np.cos(0.3), np.sin(0.3)]] * 2)
-    F[1, 12:14] = NUT_PEG_XY  # a goal at the peg: no axis
-    with pytest.raises(ConfigurationError, match="row 1"):
-        phases_for(handle)[0].cells(F)
+    F[1, 12:14] = np.asarray(NUT_PEG_XY) + [0.0, 0.009]  # a nut on its edge: no yaw, the world's frame
+    np.testing.assert_allclose(handle_axis(F, NUT_PEG_XY), [[np.cos(0.3), np.sin(0.3)], [1.0, 0.0]])
+    assert phases_for(handle)[0].cells(F)[1] == phases_for(nut)[0].cells(F)[1] != phases_for(handle)[0].cells(F)[0]
     F[1, 12] = np.nan
     with pytest.raises(ConfigurationError, match="row 1"):
         handle_axis(F, NUT_PEG_XY)
