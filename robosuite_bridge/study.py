@@ -205,6 +205,8 @@ PHASE_OPTIONS = (
      "closing; a leading minus needs --lift-fingers=-0.01,...): their motion as a lift axis (default none)"),
     ("--lift-offset", "lift_offset", bin_edges, "E1,E2", "the lift's hand-object xy-distance edges (m): a can "
      "pushed off the fingers as a lift axis (default none)"),
+    ("--lift-cmd", "lift_cmd", bin_edges, "E1,E2", "the lift's gripper-command edges (a leading minus needs "
+     "--lift-cmd=-0.75,...; default -0.75,-0.25,0.25,0.75; with --lift-close its value among them)"),
     ("--lift-hold-grip", "lift_hold_grip", float, "ZO", "the lift's x/open executed and recorded as x/close while "
      "the object is ZO m or more above the table column (an edge of its object-height axis, Can: 0.08 is 2 cm above "
      "rest; default 0: off)"),
@@ -623,7 +625,7 @@ HELDOUT_SUFFIXES = (
     ("reach_speed", "reach"), ("reach_rest", "rest"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("reach_frame", "frame"), ("diagonal", "diag"),
     ("descend", "desc"), ("commits", "commit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
-    ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("recycle_order", "order"),
+    ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("lift_cmd", "liftcmd"), ("recycle_order", "order"),
     ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"),
     ("eval_pessimism_by", "pby"), ("eval_transition_by", "pt"), ("transport_horizon", "th"), ("retry", "retry"),
     ("authors_episode", "authors"))

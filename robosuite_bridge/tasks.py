@@ -212,6 +212,12 @@ class TaskSpec:
     lift_offset: tuple[float, ...] = ()
     """The lift's hand-object xy-distance edges (m; ``LiftDiscretizer.xy_offset_edges``): a can
     pushed off the fingers as the lift's last axis.  () : none (docs, round 41)."""
+    lift_cmd: tuple[float, ...] = ()
+    """The lift's gripper-command edges (``LiftDiscretizer.edges_cmd``); () : its (-0.75, -0.25, 0.25, 0.75).
+    robosuite's accumulated command moves 0.2 a step and the fingers part only below 0 (round 50), which the
+    default bin [-0.25, 0.25) holds on both sides: in two traced lifts of round 52's recycle seed 58 the policy
+    alternated ``open`` and ``close`` there and the can fell at the first ``open`` from 0 (round 53).  With 0
+    an edge the parting is one.  An option (round 53: evaluation only)."""
     lift_hold_grip: float = 0.0
     """> 0: the lift's ``x/open`` is executed and recorded as ``x/close`` while the object is this
     high or more above the table column (m; an edge of the lift's object-height axis;
@@ -311,9 +317,14 @@ class TaskSpec:
                                      f"phase, got {self.transport_horizon!r} (phases {list(self.phases)})")
         if not 0.0 <= self.lift_brake < 1.0:
             raise ConfigurationError(f"task {self.name!r}: lift_brake is an xy speed in [0, 1) m/s, got {self.lift_brake!r}")
-        if self.lift_close is not None or self.lift_close_hold or self.lift_close_cap or self.lift_fingers or self.lift_offset:
+        if self.lift_cmd and (list(self.lift_cmd) != sorted(set(self.lift_cmd)) or not -1 < self.lift_cmd[0] <= self.lift_cmd[-1] < 1):
+            raise ConfigurationError(f"task {self.name!r}: lift_cmd must be increasing gripper-command edges in (-1, 1), "
+                                     f"got {self.lift_cmd!r}")
+        if (self.lift_close is not None or self.lift_close_hold or self.lift_close_cap or self.lift_fingers or self.lift_offset
+                or self.lift_cmd):
             d = LiftDiscretizer(close_in_place=self.lift_close, close_hold_gain=self.lift_close_hold,  # validates them
-                                finger_rate_edges=self.lift_fingers, xy_offset_edges=self.lift_offset)
+                                finger_rate_edges=self.lift_fingers, xy_offset_edges=self.lift_offset,
+                                edges_cmd=self.lift_cmd or LiftDiscretizer.edges_cmd)
             if self.lift_close_cap:  # no spec of TASKS sets it: LiftPhase, defined below, exists by then
                 LiftPhase(d=d, close_cap=True)
         if self.lift_hold_grip:  # no spec of TASKS sets it: phases_for, defined below, exists by then
@@ -1000,7 +1011,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                   close_in_place=spec.lift_close,
                                                   close_hold_gain=spec.lift_close_hold,
                                                   finger_rate_edges=spec.lift_fingers,
-                                                  xy_offset_edges=spec.lift_offset),
+                                                  xy_offset_edges=spec.lift_offset,
+                                                  edges_cmd=spec.lift_cmd or LiftDiscretizer.edges_cmd),
                                  last=(i == len(spec.phases) - 1), brake_speed=spec.lift_brake,
                                  close_cap=spec.lift_close_cap, hold_grip=spec.lift_hold_grip,
                                  # Can: closing takes ~5 steps, the 0.14 m rise ~7 at 2.2 cm per

@@ -3285,3 +3285,24 @@ def test_push_sides_reads_where_nut_s_pushes_begin_in_the_handle_s_frame():
     np.testing.assert_allclose(r["x"], [-0.04, 0.0], atol=1e-9)
     assert r["sides"]["ring"] == {"n": 2, "pushes": 0.5}
     assert r["sides"]["far"] == {"n": 2, "pushes": 0.0} and r["sides"]["handle"]["n"] == 0
+
+
+def test_lift_cmd_edges_split_the_lift_s_cells_where_the_fingers_part():
+    """``TaskSpec.lift_cmd`` (round 53): the lift's gripper-command edges; with 0 among them a held can at
+    command 0.2 and at -0.2 (the fingers parting) lie in two cells, which the default's bin [-0.25, 0.25)
+    merges; Can's in-place close needs its edge among them; the held-out file names the option."""
+    from robosuite_bridge.study import heldout_name
+
+    can = TASKS["can"]
+    zero = replace(can, lift_cmd=(-0.75, -0.25, 0.0, 0.25, 0.75))
+    lift, lift0 = phases_for(zero)[1], phases_for(can)[1]
+    assert lift.d.edges_cmd == zero.lift_cmd and lift0.d.edges_cmd == (-0.75, -0.25, 0.25, 0.75)
+    assert lift.n_cells == lift0.n_cells * 6 // 5
+    held = [fv([0, 0, TABLE + 0.1], [0, 0, TABLE + 0.09], 0.051, c) for c in (0.2, -0.2)]
+    assert lift.cells(held[0])[0] != lift.cells(held[1])[0] and lift0.cells(held[0])[0] == lift0.cells(held[1])[0]
+    assert heldout_name("can", zero) == "heldout_liftcmd-0.75--0.25-0-0.25-0.75.csv"
+    with pytest.raises(ConfigurationError, match="close_in_place"):
+        replace(can, lift_cmd=(-0.5, 0.0, 0.5))
+    for bad in ((0.5, 0.0), (-1.0, 0.0), (0.0, 0.0)):
+        with pytest.raises(ConfigurationError, match="lift_cmd"):
+            replace(can, lift_cmd=bad)
