@@ -173,7 +173,7 @@ def push_sides(data: TaskSamples, dist: float = 0.01, low: float = 0.03, near: f
     r = object_pushed(data, 0, dist, plane=True)
     before, after = object_moved(data, True)
     off = data.F[:, HAND] - data.F[:, OBJ]
-    m = (data.phase == 0) & (before <= dist) & (off[:, 2] < low) & (np.hypot(off[:, 0], off[:, 1]) < near)
+    m = r0 & (before <= dist) & (off[:, 2] < low) & (np.hypot(off[:, 0], off[:, 1]) < near)
     sides = {}
     for name, side in (("ring", x < -0.01), ("handle", np.abs(x) <= 0.01), ("far", x > 0.01)):
         n = int((m & side).sum())

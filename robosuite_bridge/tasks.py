@@ -155,7 +155,8 @@ class TaskSpec:
     (every run before round 53), or ``handle`` (Nut only): the offset, cells, reward, goal test and
     moves in the handle's frame, x along the nut's centre -> handle axis, so that the nut's ring lies at
     x < 0 whatever the yaw the reset drew (round 53: 73% of job 4's training pushes of round 52 began on
-    the ring's side).  An option, off by default."""
+    the ring's side).  An option, not kept: trained on seeds 15-19 with the diagonals and ``reach_moved``
+    0.01 it placed 208 / 250 in the authors' episode against 232 in the world's frame (round 53)."""
     place_grip: float | None = None
     """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
@@ -217,7 +218,8 @@ class TaskSpec:
     robosuite's accumulated command moves 0.2 a step and the fingers part only below 0 (round 50), which the
     default bin [-0.25, 0.25) holds on both sides: in two traced lifts of round 52's recycle seed 58 the policy
     alternated ``open`` and ``close`` there and the can fell at the first ``open`` from 0 (round 53).  With 0
-    an edge the parting is one.  An option (round 53: evaluation only)."""
+    an edge the parting is one.  An option, not kept (round 53): at evaluation only round 52's five recycle
+    models placed 244 / 250 with it against 239; trained on the same seeds, 236."""
     lift_hold_grip: float = 0.0
     """> 0: the lift's ``x/open`` is executed and recorded as ``x/close`` while the object is this
     high or more above the table column (m; an edge of the lift's object-height axis;
