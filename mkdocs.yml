@@ -65,6 +65,7 @@ nav:
       - Round 51: rounds/round_51.md
       - Round 52: rounds/round_52.md
       - Round 53: rounds/round_53.md
+      - Round 54: rounds/round_54.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
