@@ -45,7 +45,10 @@ CUBE = slice(3, 6)
 W, CMD, TABLE = 6, 7, 8
 VEL = slice(9, 12)
 W_RATE = 15
-"""The task feature vector's last column (``tasks.N_TASK_FEAT``): the fingers' width rate, m/s."""
+"""The task feature vector's column of the fingers' width rate, m/s."""
+YAW_ERR = 16
+"""The task feature vector's last column (``tasks.N_TASK_FEAT``): the hand's yaw error to Nut's handle
+(rad, ``tasks.yaw_error``; NaN for a task that does not servo the yaw)."""
 
 
 def hand_speed(F, dims: int, option: str) -> np.ndarray:
@@ -64,18 +67,28 @@ def hand_object_xy(F) -> np.ndarray:
     return np.linalg.norm(F[:, HAND][:, :2] - F[:, CUBE][:, :2], axis=1)
 
 
-def finger_rate(F) -> np.ndarray:
-    """Column ``W_RATE`` of each feature row; rows without it (samples saved before the column
-    existed: NaN) are a clear error naming the first such row."""
+def feature_column(F, col: int, need: str, old: str) -> np.ndarray:
+    """Column ``col`` of each feature row; rows without it (NaN, or too few columns) are a clear
+    error: ``need`` (what needs it) naming the first such row, ``old`` why such rows exist."""
     F = np.atleast_2d(F)
-    need = f"finger_rate_edges (--lift-fingers) needs the fingers' width rate, feature column {W_RATE}"
-    old = " (samples saved before the column existed cannot be read with it)"
-    if F.shape[1] <= W_RATE:
+    if F.shape[1] <= col:
         raise ConfigurationError(f"{need}; the feature rows have {F.shape[1]} columns{old}")
-    bad = np.flatnonzero(~np.isfinite(F[:, W_RATE]))
+    bad = np.flatnonzero(~np.isfinite(F[:, col]))
     if len(bad):
-        raise ConfigurationError(f"{need}; row {int(bad[0])} of {len(F)} has {F[bad[0], W_RATE]!r} there{old}")
-    return F[:, W_RATE]
+        raise ConfigurationError(f"{need}; row {int(bad[0])} of {len(F)} has {F[bad[0], col]!r} there{old}")
+    return F[:, col]
+
+
+def finger_rate(F) -> np.ndarray:
+    """Column ``W_RATE`` of each feature row (``feature_column``; NaN in samples saved before it existed)."""
+    return feature_column(F, W_RATE, f"finger_rate_edges (--lift-fingers) needs the fingers' width rate, feature column "
+                          f"{W_RATE}", " (samples saved before the column existed cannot be read with it)")
+
+
+def hand_yaw_error(F) -> np.ndarray:
+    """Column ``YAW_ERR`` of each feature row (``feature_column``): the hand's yaw error to the handle, rad."""
+    return feature_column(F, YAW_ERR, f"yaw_edges (--reach-yaw) needs the hand's yaw error, feature column {YAW_ERR}",
+                          " (a task that does not servo the yaw, and samples saved before round 54, have none)")
 
 
 @dataclass(frozen=True)
@@ -224,13 +237,16 @@ class ReachDiscretizer:
     actions: one step moves x and y at once (``TaskSpec.diagonal``)."""
     descend: bool = False
     """Add the descending moves (``extra_moves``): one step moves in xy and down (``TaskSpec.descend``)."""
+    yaw_edges: tuple[float, ...] = ()
+    """Optional last axis: the hand's yaw error to the handle (rad, ``hand_yaw_error``; ``TaskSpec.reach_yaw``).
+    While Nut's yaw servo turns the hand, the hand drifts sideways, up to 16 mm a step, the drift's sign the
+    error's (round 54).  The goal box is folded over it: reached is the offset box at any yaw."""
 
     @property
     def grid(self) -> Grid:
-        if self.speed_edges:
-            return Grid((self.edges_xy, self.edges_xy, self.edges_z, self.speed_edges),
-                        ("dx", "dy", "dz", "speed"))
-        return Grid((self.edges_xy, self.edges_xy, self.edges_z), ("dx", "dy", "dz"))
+        axes = [(self.edges_xy, "dx"), (self.edges_xy, "dy"), (self.edges_z, "dz")]
+        axes += [(self.speed_edges, "speed")] * bool(self.speed_edges) + [(self.yaw_edges, "yaw")] * bool(self.yaw_edges)
+        return Grid(tuple(e for e, _ in axes), tuple(n for _, n in axes))
 
     @property
     def n_cells(self) -> int:
@@ -259,20 +275,25 @@ class ReachDiscretizer:
         return F[:, HAND] - F[:, CUBE]
 
     def state(self, F) -> np.ndarray:
-        """The continuous reach state: the offset, plus the hand speed if ``speed_edges``."""
+        """The continuous reach state: the offset, plus the hand speed if ``speed_edges``, plus the
+        yaw error if ``yaw_edges``."""
         F = np.atleast_2d(F)
-        if not self.speed_edges:
-            return self.offset(F)
-        return np.column_stack([self.offset(F), hand_speed(F, 3, "speed_edges")])
+        cols = [self.offset(F)]
+        if self.speed_edges:
+            cols.append(hand_speed(F, 3, "speed_edges"))
+        if self.yaw_edges:
+            cols.append(hand_yaw_error(F))
+        return np.column_stack(cols)
 
     def state_cells(self, x) -> np.ndarray:
         """The cells of continuous reach states (rows of ``state``), the goal box folded into
-        ``goal_cell`` at every speed unless ``speed_goal``."""
+        ``goal_cell`` at every speed unless ``speed_goal``, and at every yaw error."""
         c = self.grid.cells(x)
-        if self.speed_edges and not self.speed_goal:
-            at_rest = np.array(x, dtype=np.float64)
-            at_rest[:, 3] = 0.0
-            c = np.where(self.grid.cells(at_rest) == self.goal_cell, self.goal_cell, c)
+        fold = [3] * bool(self.speed_edges and not self.speed_goal) + [3 + bool(self.speed_edges)] * bool(self.yaw_edges)
+        if fold:
+            settled = np.array(x, dtype=np.float64)
+            settled[:, fold] = 0.0
+            c = np.where(self.grid.cells(settled) == self.goal_cell, self.goal_cell, c)
         return c
 
     def cells(self, F) -> np.ndarray:
@@ -280,7 +301,7 @@ class ReachDiscretizer:
 
     @property
     def goal_cell(self) -> int:
-        return int(self.grid.cells(np.zeros((1, 4 if self.speed_edges else 3)))[0])
+        return int(self.grid.cells(np.zeros((1, len(self.grid.edges))))[0])
 
     def is_goal(self, F) -> np.ndarray:
         return self.cells(F) == self.goal_cell

@@ -99,15 +99,18 @@ def explore_q(est, prior, terminal, gamma: float, iters: int = 300, V0=None, blo
 
 def reach_prior(r: ReachDiscretizer):
     """The reach prior of ``explore_q``: the offset moves by ``nominal_gain`` x command from
-    the cell's centre (speed ``nominal_speed`` x the command's size), distance reward plus
-    the task reward on entering the goal cell."""
-    centers = r.grid.center(np.arange(r.n_cells))[:, :3]
+    the cell's centre (speed ``nominal_speed`` x the command's size; the yaw error the cell's),
+    distance reward plus the task reward on entering the goal cell."""
+    full = r.grid.center(np.arange(r.n_cells))
+    centers = full[:, :3]
     moves = np.asarray(r.moves, dtype=np.float64)
     nxt = centers[:, None, :] + r.nominal_gain * moves[None, :, :]  # (cell, action, xyz)
     x = nxt.reshape(-1, 3)
     if r.speed_edges:
         speed = np.broadcast_to(r.nominal_speed * np.abs(moves).max(axis=1), nxt.shape[:2]).reshape(-1, 1)
         x = np.hstack([x, speed])
+    if r.yaw_edges:
+        x = np.hstack([x, np.repeat(full[:, -1], len(moves))[:, None]])
     c2 = r.state_cells(x).reshape(nxt.shape[:2])
     rew = (np.linalg.norm(centers, axis=1)[:, None] - np.linalg.norm(nxt, axis=2)
            + r.task_reward * (c2 == r.goal_cell))
@@ -265,7 +268,7 @@ def run_seed(seed: int, steps: int, out_dir, cfg: StudyConfig = StudyConfig(), p
     return sorted(rows, key=lambda r: int(r["train_steps"]))
 
 
-LEGACY = {"speed_edges": [], "include_stay": False, "nominal_speed": 0.2, "xy_hold_gain": 0.0,
+LEGACY = {"speed_edges": [], "yaw_edges": [], "include_stay": False, "nominal_speed": 0.2, "xy_hold_gain": 0.0,
           "reward_mode": "sample"}
 """Values of configuration fields added after samples were first stored: a stored
 ``meta.json`` without the field was sampled with this value."""

@@ -183,6 +183,8 @@ PHASE_OPTIONS = (
      "round 48, the others 0: off; Can's runs before round 48: 0; Can only: the other tasks' objects fall at the reset)"),
     ("--reach-frame", "reach_frame", str, "world|handle", "reach's offset, cells and moves in the world's axes "
      "or (Nut only) in the handle's frame, x along the nut's centre -> handle axis (default world)"),
+    ("--reach-yaw", "reach_yaw", float, "RAD", "Nut: reach's cells split by the hand's yaw error to the handle at "
+     "-RAD and +RAD, the servo's turn, in which the hand drifts sideways; reached at any yaw (default 0: off)"),
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
      "keeps the gripper opening (default: Nut on, Can and Stack off)"),
@@ -250,22 +252,22 @@ def phase_overrides(a) -> dict:
     return over
 
 
-ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "reach_rest": 0.0, "reach_frame": "world", "diagonal": (), "descend": (),
-                               "place_grip": None}
+ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "reach_rest": 0.0, "reach_frame": "world", "reach_yaw": 0.0,
+                               "diagonal": (), "descend": (), "place_grip": None}
 """The ``TaskSpec`` fields of the zig-zag's phases that the baseline turns off (``baseline_spec``), with their off values."""
 
 
 def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     """The baseline's spec: ``spec`` with the zig-zag's own episode and phase settings off, as in
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
-    are the phases' along one axis): ``reach_moved`` and ``reach_rest`` 0, ``reach_frame`` world, ``diagonal`` and ``descend`` (),
+    are the phases' along one axis): ``reach_moved``, ``reach_rest`` and ``reach_yaw`` 0, ``reach_frame`` world, ``diagonal`` and ``descend`` (),
     ``place_grip`` None whatever the task's defaults (Can's reach_moved since round 48, its place_grip since
     51).  Refused where ``spec`` sets those to anything but off or the task's defaults, or ``place_commit``
     other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
             any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
-        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --reach-frame, --diagonal, --descend, --place-commit and "
+        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --reach-frame, --reach-yaw, --diagonal, --descend, --place-commit and "
                                  "--place-grip change the zig-zag's episodes or phases, not the baseline's monolithic MDP")
     return replace(spec, **ZIGZAG_ONLY)
 
@@ -622,7 +624,8 @@ def heldout(out, task: str, seeds, n_eps: int, gamma: float = 0.95, spec: TaskSp
 
 HELDOUT_SUFFIXES = (
     ("raise_height", "raise"), ("eval_pessimism", "p"), ("eval_stay", "stay"), ("eval_stay_phases", "stay"),
-    ("reach_speed", "reach"), ("reach_rest", "rest"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("reach_frame", "frame"), ("diagonal", "diag"),
+    ("reach_speed", "reach"), ("reach_rest", "rest"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("reach_frame", "frame"), ("reach_yaw", "yaw"),
+    ("diagonal", "diag"),
     ("descend", "desc"), ("commits", "commit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
     ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("lift_cmd", "liftcmd"), ("recycle_order", "order"),

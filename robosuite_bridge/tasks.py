@@ -18,11 +18,13 @@ legs are genuine morphisms (``Morphism.check()`` passes); the composite is
 ``catmdp.ZigZag(...)``, solved by ``catmdp.value_iteration``; the apex policy is pulled
 back to one action per cell and phase.
 
-Feature vector (``N_TASK_FEAT`` = 16 columns): ``discretize.FEATURES`` (hand xyz, object
+Feature vector (``N_TASK_FEAT`` = 17 columns): ``discretize.FEATURES`` (hand xyz, object
 grasp point xyz, finger width, gripper command, table height, hand velocity), the
 *goal of the grasp point* xyz (Stack: on top of cube B; Nut: above the round peg,
 shifted by the handle-centre offset; Can: above the centre of the can's bin quadrant) and
-the fingers' width rate (``discretize.W_RATE``; NaN in samples saved before it existed).
+the fingers' width rate (``discretize.W_RATE``; NaN in samples saved before it existed) and
+the hand's yaw error to Nut's handle (``discretize.YAW_ERR``; NaN for the other tasks and in samples
+saved before round 54).
 No simulator is needed here; ``TaskEnv`` (robosuite, lazily) lives in this module too.
 """
 
@@ -40,6 +42,7 @@ from .discretize import (
     HAND,
     TABLE,
     W_RATE,
+    YAW_ERR,
     Grid,
     LiftDiscretizer,
     ReachDiscretizer,
@@ -58,7 +61,7 @@ __all__ = ["TASKS", "TaskSpec", "RaiseDiscretizer", "TransportDiscretizer", "Pla
            "N_TASK_FEAT", "AUTHORS_EPISODE", "AT_REST_AT_RESET", "pushed", "AuthorsEpisode", "run_task_episode", "PhaseExplorer", "yaw_error",
            "yaw_servo", "handle_turn", "handle_axis", "in_frame", "NUT_PEG_XY", "REACH_FRAMES"]
 
-N_TASK_FEAT = 16
+N_TASK_FEAT = 17
 OBJ = slice(3, 6)
 GOAL = slice(12, 15)
 
@@ -157,6 +160,13 @@ class TaskSpec:
     x < 0 whatever the yaw the reset drew (round 53: 73% of job 4's training pushes of round 52 began on
     the ring's side).  An option, not kept: trained on seeds 15-19 with the diagonals and ``reach_moved``
     0.01 it placed 208 / 250 in the authors' episode against 232 in the world's frame (round 53)."""
+    reach_yaw: float = 0.0
+    """> 0 (Nut only: ``servo_yaw``): reach's cells are split by the hand's yaw error to the handle at
+    -reach_yaw and +reach_yaw (rad; ``ReachDiscretizer.yaw_edges``), reached the offset box at any yaw.
+    Round 54: while the servo turns the hand (about 0.13 rad a step from an error of 1.3 rad), the hand
+    drifts sideways, 12-16 mm a step above 0.5 rad, none below 0.15, and the final models of Nut's
+    best arm placed 0.85 of the episodes whose reset's error was at least 1.2 rad against 0.94 below
+    0.3.  0: off (every run before round 54)."""
     place_grip: float | None = None
     """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
@@ -346,6 +356,9 @@ class TaskSpec:
         if self.reach_frame not in REACH_FRAMES or (self.reach_frame == "handle" and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: reach_frame is one of {list(REACH_FRAMES)}, handle for "
                                      f"Nut only (its goal feature gives the handle's axis); got {self.reach_frame!r}")
+        if isinstance(self.reach_yaw, bool) or not 0.0 <= self.reach_yaw < np.pi / 2 or (self.reach_yaw and not self.servo_yaw):
+            raise ConfigurationError(f"task {self.name!r}: reach_yaw is a yaw-error edge in [0, pi/2) rad of a task that "
+                                     f"servoes the hand's yaw (Nut), got {self.reach_yaw!r} (servo_yaw {self.servo_yaw})")
         if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
@@ -513,9 +526,9 @@ class ReachPhase(_Phase):
         return kind, np.vstack([c2, np.full((1, c2.shape[1]), self.fail_cell)]), np.vstack([rew, np.zeros((1, rew.shape[1]))])
 
     def local(self, F) -> np.ndarray:
-        """The discretizer's 12 feature columns of rows ``F``, in the phase's frame (``frame_origin``)."""
+        """Feature rows ``F`` in the phase's frame (``frame_origin``)."""
         F = np.atleast_2d(F)
-        return (F if self.frame_origin is None else in_frame(F, handle_axis(F, self.frame_origin)))[:, :12]
+        return F if self.frame_origin is None else in_frame(F, handle_axis(F, self.frame_origin))
 
     def cells(self, F):
         return self.d.cells(self.local(F))
@@ -1001,7 +1014,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                    speed_edges=spec.reach_speed or (spec.reach_rest,) * bool(spec.reach_rest),
                                                    include_stay=bool(spec.reach_speed), speed_goal=not spec.reach_rest,
                                                    diagonal="reach" in spec.diagonal,
-                                                   descend="reach" in spec.descend),
+                                                   descend="reach" in spec.descend,
+                                                   yaw_edges=(-spec.reach_yaw, spec.reach_yaw) if spec.reach_yaw else ()),
                                   fail_moved=spec.reach_moved or None, fail_plane=spec.name not in AT_REST_AT_RESET,
                                   frame_origin=NUT_PEG_XY if spec.reach_frame == "handle" else None))
         elif p == "lift":
@@ -1090,10 +1104,10 @@ class TaskSamples:
     @classmethod
     def load(cls, path):
         """A saved ``samples.npz`` (or episode); files saved before the width-rate column
-        existed (15 feature columns) get it as NaN."""
+        existed (15 feature columns) or the yaw error's (16) get them as NaN."""
         with np.load(path, allow_pickle=False) as z:
             out = cls(*(z[k] for k in cls.KEYS))
-        if out.F.shape[1] == W_RATE:
+        if out.F.shape[1] in (W_RATE, YAW_ERR):
             out = replace(out, F=_pad(out.F), F2=_pad(out.F2))
         return out
 
@@ -1620,9 +1634,9 @@ def run_mono_episode(env, mono: Monolithic, choose, episode_seed, horizon, recor
 
 # -------------------------------------------------------------- simulator
 class TaskEnv:
-    """robosuite Stack / NutAssemblyRound / PickPlaceCan / Lift with the 16-column feature
+    """robosuite Stack / NutAssemblyRound / PickPlaceCan / Lift with the 17-column feature
     vector (``LiftEnv``'s 12 with the task's grasp point as the object, its goal, the
-    fingers' width rate).
+    fingers' width rate, the hand's yaw error to Nut's handle).
     Grasp point: Lift cube / Stack cube A / the round nut's handle site / the can body.
     Goal: Stack cube B + (0, 0, 0.045) (cube A's centre when stacked); Nut: the round peg
     (peg2) xy and z = table + 0.17 (4 cm above the peg top, 0.95 m), shifted by handle - nut
@@ -1741,7 +1755,8 @@ class TaskEnv:
         else:
             tgt = e.target_bin_placements[e.object_to_id["can"]]
             goal = np.array([tgt[0], tgt[1], self.table_z + self.spec.goal_dz])
-        return np.concatenate([F, goal, [self.inner.finger_rate()]])
+        yaw = yaw_error(*self._yaws()) if self.spec.servo_yaw else np.nan
+        return np.concatenate([F, goal, [self.inner.finger_rate(), yaw]])
 
     def close(self):
         self.inner.close()

@@ -79,6 +79,7 @@ def test_task_env_features_and_short_study(task, tmp_path):
         env.reset([0, 0])
         F = env.feature_vector()
         assert F.shape == (N_TASK_FEAT,) and not env.success()
+        assert np.isnan(F[-1]) if task != "nut" else F[-1] == pytest.approx(env.yaw_error(), abs=1e-12)  # YAW_ERR
         assert 0.0 < F[2] - F[5] < 0.3  # the hand starts above the grasp point
         assert not phases_for(task)[1].goal(F)[0]  # the object is not raised at reset
         h = TASKS[task].raise_height
@@ -108,6 +109,36 @@ def test_episode_seed_fixes_composite_sampler_placements(task):
             got.append(env.feature_vector()[3:6].copy())
         np.testing.assert_array_equal(got[0], got[2])
         assert np.abs(got[0] - got[1]).max() > 1e-4
+    finally:
+        env.close()
+
+
+def test_nut_hand_drifts_sideways_while_the_servo_turns_it_and_its_feature_shows_the_turn():
+    """``TaskSpec.reach_yaw`` (round 54): from a reset whose yaw error is 1.32 rad the servo turns the hand
+    about 0.13 rad a step, and with no move commanded the hand drifts over 4 cm sideways in five steps,
+    the drift's sign the error's; from one of 0.16 rad it stays within 1 cm.  The feature column
+    ``YAW_ERR`` is the env's yaw error at every step."""
+    from robosuite_bridge.discretize import HAND, YAW_ERR
+    from robosuite_bridge.tasks import TaskEnv
+
+    env = TaskEnv("nut", 0)
+    try:
+        drift = {}
+        for placement in ([7, 2000006], [7, 2000003]):
+            env.reset(placement)
+            F0 = env.feature_vector()
+            errs = [F0[YAW_ERR]]
+            for _ in range(5):
+                env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+                F = env.feature_vector()
+                assert F[YAW_ERR] == pytest.approx(env.yaw_error(), abs=1e-12)
+                errs.append(F[YAW_ERR])
+            drift[placement[1]] = (errs, (F[HAND] - F0[HAND])[:2])
+        errs, (dx, dy) = drift[2000006]
+        assert errs[0] < -1.2 and all(0.08 < b - a < 0.2 for a, b in zip(errs, errs[1:]))
+        assert dy < -0.04 and abs(dx) < 0.02
+        errs, move = drift[2000003]
+        assert abs(errs[0]) < 0.2 and abs(errs[-1]) < 0.02 and np.abs(move).max() < 0.01
     finally:
         env.close()
 

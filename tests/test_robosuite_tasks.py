@@ -38,8 +38,10 @@ catmdp = pytest.importorskip("catmdp")
 TABLE = 0.8
 
 
-def fv(hand, obj, w=0.08, cmd=-1.0, goal=(0.05, -0.05, TABLE + 0.065), rate=0.0):
-    return np.r_[np.asarray(hand, float), np.asarray(obj, float), w, cmd, TABLE, 0.0, 0.0, 0.0, np.asarray(goal, float), rate]
+def fv(hand, obj, w=0.08, cmd=-1.0, goal=(0.05, -0.05, TABLE + 0.065), rate=0.0, yaw=np.nan):
+    """A feature row (``N_TASK_FEAT`` columns); ``yaw`` the hand's yaw error (NaN: a task without the servo)."""
+    return np.r_[np.asarray(hand, float), np.asarray(obj, float), w, cmd, TABLE, 0.0, 0.0, 0.0, np.asarray(goal, float), rate,
+                 yaw]
 
 
 # ----------------------------------------------------------- discretizers
@@ -138,7 +140,7 @@ class FakeStack:
 
     def feature_vector(self):
         w = 0.08 if self.cmd <= -1 else 0.047 if self.grasp else 0.08 - 0.04 * (self.cmd + 1) / 2
-        return np.r_[self.hand, self.obj, w, self.cmd, TABLE, 0, 0, 0, self.goal0, 0.0]
+        return np.r_[self.hand, self.obj, w, self.cmd, TABLE, 0, 0, 0, self.goal0, 0.0, np.nan]  # no yaw servo
 
     def success(self):
         return bool(self.done)
@@ -1807,7 +1809,7 @@ def test_heldout_upto_runs_the_model_after_a_step_budget(tmp_path, monkeypatch):
     ends = np.cumsum([len(e) for e in eps])
     assert len(study.first_steps(root, rows[0]["train_steps"])) == rows[0]["train_steps"]  # a checkpoint's model
     assert len(study.first_steps(root, rows[0]["train_steps"] - 1)) == ends[ends < rows[0]["train_steps"]][-1]
-    assert np.array_equal(study.first_steps(root, int(ends[-1])).F, TaskSamples.load(root / "samples.npz").F)
+    assert np.array_equal(study.first_steps(root, int(ends[-1])).F, TaskSamples.load(root / "samples.npz").F, equal_nan=True)
     sizes = []
     real = study.evaluate
     monkeypatch.setattr(study, "evaluate", lambda env, ph, data, *a, **k: sizes.append(len(data)) or real(env, ph, data, *a, **k))
@@ -2946,23 +2948,26 @@ def test_lift_offset_adds_the_hand_object_xy_distance_as_the_lifts_last_axis():
         replace(can, lift_offset=(0.01, 0.01))
 
 
-def test_samples_saved_before_the_width_rate_column_load_with_it_nan(tmp_path):
-    """``TaskSamples.load``: a file of 15 feature columns (every run before round 34) loads with
-    column ``W_RATE`` NaN and every other array unchanged; a 16-column file is read as saved."""
-    from robosuite_bridge.discretize import W_RATE
+@pytest.mark.parametrize("cols", [15, 16])
+def test_samples_saved_before_the_width_rate_or_yaw_column_load_with_them_nan(tmp_path, cols):
+    """``TaskSamples.load``: a file of 15 feature columns (every run before round 34) or 16 (before
+    round 54) loads with the columns it lacks (``W_RATE``, ``YAW_ERR``) NaN and every other array
+    unchanged; a file of ``N_TASK_FEAT`` columns is read as saved."""
+    from robosuite_bridge.discretize import W_RATE, YAW_ERR
 
+    assert (W_RATE, YAW_ERR, N_TASK_FEAT) == (15, 16, 17)
     rng = np.random.default_rng(1)
     new = TaskSamples(rng.normal(size=(5, N_TASK_FEAT)), rng.normal(size=(5, N_TASK_FEAT)), np.arange(5, dtype=np.int8),
                       np.arange(5, dtype=np.int16), np.array([0, 1, 0, 0, 1], bool), np.zeros(5, np.int64))
-    np.savez(tmp_path / "old.npz", **{k: getattr(new, k)[:, :W_RATE] if k in ("F", "F2") else getattr(new, k)
+    np.savez(tmp_path / "old.npz", **{k: getattr(new, k)[:, :cols] if k in ("F", "F2") else getattr(new, k)
                                       for k in TaskSamples.KEYS})
     new.save(tmp_path / "new.npz")
     old, back = TaskSamples.load(tmp_path / "old.npz"), TaskSamples.load(tmp_path / "new.npz")
     for k in TaskSamples.KEYS:
         np.testing.assert_array_equal(getattr(back, k), getattr(new, k))
-    assert old.F.shape == old.F2.shape == (5, N_TASK_FEAT) == (5, W_RATE + 1)
-    assert np.isnan(old.F[:, W_RATE]).all() and np.isnan(old.F2[:, W_RATE]).all()
-    np.testing.assert_array_equal(old.F[:, :W_RATE], new.F[:, :W_RATE])
+    assert old.F.shape == old.F2.shape == (5, N_TASK_FEAT)
+    assert np.isnan(old.F[:, cols:]).all() and np.isnan(old.F2[:, cols:]).all()
+    np.testing.assert_array_equal(old.F[:, :cols], new.F[:, :cols])
     for k in ("phase", "action", "success", "episode"):
         np.testing.assert_array_equal(getattr(old, k), getattr(new, k))
     assert len(TaskSamples.concat([old, back])) == 10
@@ -3183,15 +3188,16 @@ def test_place_grip_steps_the_closing_command_toward_the_carry_grip():
 
 
 # ------------------------------------------------ reach in the handle's frame (round 53)
-def _nut_at(yaw, offset, hand_z=0.03, speed=(0.0, 0.0, 0.0)):
+def _nut_at(yaw, offset, hand_z=0.03, speed=(0.0, 0.0, 0.0), yaw_err=0.0):
     """A Nut feature row: the handle at (0.1, 0.05), its axis at ``yaw`` (the goal feature the peg shifted
-    by 6 cm along it), the hand at the frame offset ``offset`` (x along the axis) turned into the world."""
+    by 6 cm along it), the hand at the frame offset ``offset`` (x along the axis) turned into the world,
+    its yaw error to the handle ``yaw_err``."""
     from robosuite_bridge.tasks import NUT_PEG_XY
 
     u = np.array([np.cos(yaw), np.sin(yaw)])
     handle = np.array([0.1, 0.05, TABLE + 0.03])
     world = offset[0] * u + offset[1] * np.array([-u[1], u[0]])
-    F = fv(handle + np.r_[world, hand_z], handle, goal=np.r_[np.asarray(NUT_PEG_XY) + 0.06 * u, TABLE + 0.17])
+    F = fv(handle + np.r_[world, hand_z], handle, goal=np.r_[np.asarray(NUT_PEG_XY) + 0.06 * u, TABLE + 0.17], yaw=yaw_err)
     F[9:12] = speed
     return F
 
@@ -3306,3 +3312,57 @@ def test_lift_cmd_edges_split_the_lift_s_cells_where_the_fingers_part():
     for bad in ((0.5, 0.0), (-1.0, 0.0), (0.0, 0.0)):
         with pytest.raises(ConfigurationError, match="lift_cmd"):
             replace(can, lift_cmd=bad)
+
+
+def test_reach_yaw_splits_reach_s_cells_by_the_yaw_error_s_sign_and_reaches_at_any_yaw():
+    """``TaskSpec.reach_yaw`` (round 54): reach's cells are the default's times three bins of the hand's yaw
+    error (below -E, within, from +E), the fail cell after them; the goal box is one cell at every yaw, and
+    the reward is the default's; the exploration prior keeps each cell's yaw bin outside the goal."""
+    from robosuite_bridge.loop import reach_prior
+
+    nut = replace(TASKS["nut"], reach_moved=0.01)
+    r, r0 = phases_for(replace(nut, reach_yaw=0.3))[0], phases_for(nut)[0]
+    assert r.d.yaw_edges == (-0.3, 0.3) and r.d.grid.names[-1] == "yaw"
+    assert r.n_cells == 3 * r0.d.n_cells + 1 and r.fail_cell == 3 * r0.d.n_cells
+    errs = [-1.2, -0.31, -0.3, -0.1, 0.0, 0.29, 0.3, 1.5]
+    F = np.vstack([_nut_at(0.4, (0.04, -0.02), 0.05, yaw_err=e) for e in errs])
+    box = r0.cells(F)
+    assert len(set(box.tolist())) == 1
+    np.testing.assert_array_equal(r.d.grid.unravel(r.cells(F))[:, :3], r0.d.grid.unravel(box))
+    np.testing.assert_array_equal(r.d.grid.unravel(r.cells(F))[:, 3], [0, 0, 1, 1, 1, 1, 2, 2])
+    G = np.vstack([_nut_at(0.4, (0.003, -0.002), 0.0, yaw_err=e) for e in errs])  # in the goal box
+    assert r.goal(G).all() and set(r.cells(G).tolist()) == {r.d.goal_cell} and r0.goal(G).all()
+    np.testing.assert_allclose(r.reward(F, G, None), r0.reward(F, G, None), atol=1e-12)
+    kind, c2, _ = reach_prior(r.d)
+    assert kind == "nominal" and c2.shape == (r.d.n_cells, r.n_actions)
+    own = r.d.grid.unravel(np.arange(r.d.n_cells))[:, 3]
+    nxt = r.d.grid.unravel(c2.ravel())[:, 3].reshape(c2.shape)
+    off = c2 != r.d.goal_cell
+    assert (~off).any() and (nxt == own[:, None])[off].all()
+
+
+def test_reach_yaw_is_nut_s_option_read_from_the_yaw_column_and_refused_elsewhere():
+    """``reach_yaw``: an edge in [0, pi/2) for a task that servoes the yaw (Nut); a row without the yaw
+    error (NaN: a task without the servo, or samples saved before round 54 padded) is refused naming the
+    row; the held-out file and the baseline know the option."""
+    from robosuite_bridge.discretize import YAW_ERR
+    from robosuite_bridge.study import ZIGZAG_ONLY, baseline_spec, heldout_name
+
+    nut = TASKS["nut"]
+    for task in ("lift", "stack", "can"):
+        with pytest.raises(ConfigurationError, match="reach_yaw"):
+            replace(TASKS[task], reach_yaw=0.3)
+    for bad in (-0.1, np.pi / 2, True):
+        with pytest.raises(ConfigurationError, match="reach_yaw"):
+            replace(nut, reach_yaw=bad)
+    r = phases_for(replace(nut, reach_yaw=0.3))[0]
+    F = np.vstack([_nut_at(0.4, (0.04, 0.0), yaw_err=e) for e in (0.5, np.nan, 0.1)])
+    assert YAW_ERR == F.shape[1] - 1 == N_TASK_FEAT - 1
+    with pytest.raises(ConfigurationError, match=r"--reach-yaw.*row 1 of 3"):
+        r.cells(F)
+    with pytest.raises(ConfigurationError, match="16 columns"):
+        r.cells(F[:, :YAW_ERR])
+    assert len(set(phases_for(nut)[0].cells(F).tolist())) == 1  # the default reads no yaw
+    assert heldout_name("nut", replace(nut, reach_yaw=0.3)) == "heldout_yaw0.3.csv" and ZIGZAG_ONLY["reach_yaw"] == 0.0
+    with pytest.raises(ConfigurationError, match="reach-yaw"):
+        baseline_spec("nut", replace(nut, reach_yaw=0.3))
