@@ -50,6 +50,9 @@
     # where the final models' recorded evaluation episodes spent their steps, by phase, per task, method and outcome
     # (CSV globs, as robosuite_study.py --paired reads them: heldout*.csv every row, a curve.csv its last checkpoint)
     python benchmarks/robosuite_diagnose.py steps --csv "DIR*/*/*/heldout*.csv"
+    # Nut: the same episodes by the hand's yaw error to the handle at each placement's reset (the env reset there;
+    # --edges: the error's size, rad), success and the failures' outcomes per bin (why --reach-yaw; round 54)
+    /work/venv-robo/bin/python benchmarks/robosuite_diagnose.py resetyaw --csv "DIR*/nut/*/heldout*.csv" [--edges 0.3,0.6,0.9,1.2]
 
     # how the training episodes begun after --after steps ended, explore and exploit apart
     # (success, or the phase they failed in), per seed and pooled
@@ -107,6 +110,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     release_ends,
     release_offsets,
     release_table,
+    reset_yaw_table,
     resting_steps,
     scripted_descent,
     scripted_grasp,
@@ -118,6 +122,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
 from robosuite_bridge.discretize import HAND  # noqa: E402
 from robosuite_bridge.study import (  # noqa: E402
     add_phase_options,
+    final_placements,
     first_steps,
     greedy_chooser,
     lift_samples_for,
@@ -129,6 +134,33 @@ from robosuite_bridge.study import (  # noqa: E402
 from robosuite_bridge.tasks import OBJ, TASKS, LiftPhase, TaskSamples, phases_for  # noqa: E402
 
 
+def reset_yaw(paths, edges) -> int:
+    """``resetyaw``: ``reset_yaw_table`` of the Nut runs' final-model episodes, the env reset at each placement."""
+    from robosuite_bridge.tasks import TaskEnv
+
+    placed = final_placements(paths)
+    if not placed or any(task != "nut" for task, *_ in placed):
+        raise SystemExit(f"resetyaw reads Nut runs' recorded episodes; got the runs {sorted(placed)}")
+    env, cache = TaskEnv("nut", 0), {}
+
+    def yaw_of(pl):
+        if pl not in cache:
+            env.reset(list(pl))
+            cache[pl] = env.yaw_error()
+        return cache[pl]
+
+    try:
+        rows = reset_yaw_table(placed, yaw_of, edges)
+    finally:
+        env.close()
+    print(f"{sum(r['n'] for r in rows)} episodes of {len(placed)} runs on {len(cache)} placements")
+    for r in rows:
+        fails = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "none"
+        print(f"|yaw error| [{r['lo']:g}, {r['hi']:g}) rad: {r['success']} / {r['n']} succeeded"
+              f" ({r['success'] / max(r['n'], 1):.3f}); failed: {fails}")
+    return 0
+
+
 def _outcome_text(kind: str, c: dict) -> str:
     n = c["episodes"]
     fails = ", ".join(f"{k} {v}" for k, v in c.items() if k not in ("episodes", "success"))
@@ -138,7 +170,8 @@ def _outcome_text(kind: str, c: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
-                                     "outcomes", "motion", "values", "moves", "hand", "pushed", "rest", "steps"))
+                                     "outcomes", "motion", "values", "moves", "hand", "pushed", "rest", "steps",
+                                     "resetyaw"))
     ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -200,12 +233,16 @@ def main(argv=None) -> int:
     ap.add_argument("--dist", type=float, default=0.01, help="pushed: the object's distance from its start (m)")
     ap.add_argument("--speed", type=float, default=0.02, help="rest: a hand slower than this (m/s) is at rest")
     ap.add_argument("--near", type=float, default=0.02, help="rest: the steps from within this (m, each axis) of the grasp point")
-    ap.add_argument("--csv", default=None, metavar="GLOB,...", help="steps: comma-separated globs of the study's CSVs")
+    ap.add_argument("--csv", default=None, metavar="GLOB,...", help="steps, resetyaw: comma-separated globs of the study's CSVs")
+    ap.add_argument("--edges", default="0.3,0.6,0.9,1.2", metavar="E1,E2,...",
+                    help="resetyaw: interior edges of the yaw error's size at the reset (rad)")
     a = ap.parse_args(argv)
-    if a.what == "steps":
+    if a.what in ("steps", "resetyaw"):
         paths = [p for g in (a.csv or "").split(",") if g for p in sorted(glob.glob(g))]
         if not paths:
-            ap.error(f"steps needs --csv, globs that match the study's CSVs, got {a.csv!r}")
+            ap.error(f"{a.what} needs --csv, globs that match the study's CSVs, got {a.csv!r}")
+        if a.what == "resetyaw":
+            return reset_yaw(paths, tuple(float(x) for x in a.edges.split(",") if x.strip()))
         for r in phase_steps(paths):
             names = TASKS[r["task"]].phases
             print(f"{r['task']}/{r['method']} {r['outcome']}: n={r['n']} median " +

@@ -6,6 +6,7 @@ release can succeed at all)."""
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
@@ -203,6 +204,23 @@ def resting_steps(data: TaskSamples, reach, speed: float = 0.02, near: float = 0
 
 
 MOTIONS = ("closing", "still", "opening")
+
+
+def reset_yaw_table(placed: dict, yaw_of, edges=(0.3, 0.6, 0.9, 1.2)) -> list[dict]:
+    """Round 54 (``TaskSpec.reach_yaw``): the final models' episodes (``study.final_placements``: per run,
+    each placement's outcome) by the hand's yaw error at the placement's reset, ``yaw_of(placement)``
+    (rad), binned by its size at ``edges``.  Per bin (``lo``, ``hi``): episodes ``n``, ``success``,
+    and the failures by outcome; a ``yaw_of`` that is not a number is an error naming the placement."""
+    bins = np.asarray((0.0, *edges, np.inf))
+    eps = [(pl, why) for run in placed.values() for pl, why in run.items()]
+    y = np.abs(np.array([float(yaw_of(pl)) for pl, _ in eps]))
+    if (bad := np.flatnonzero(~np.isfinite(y))).size:
+        raise ConfigurationError(f"placement {list(eps[bad[0]][0])}: yaw error {y[bad[0]]!r} at its reset")
+    k = np.searchsorted(bins, y, side="right") - 1
+    ok = np.array([why == "success" for _, why in eps], bool)
+    return [{"lo": float(bins[i]), "hi": float(bins[i + 1]), "n": int((k == i).sum()), "success": int(ok[k == i].sum()),
+             "failures": Counter(why for (_, why), j in zip(eps, k) if j == i and why != "success")}
+            for i in range(len(bins) - 1)]
 
 
 def finger_motion(data: TaskSamples, i: int, dead: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:

@@ -446,3 +446,28 @@ def test_can_carried_at_place_grip_is_held_and_released_sooner():
     finally:
         env.close()
     assert parted == {None: 6, 0.2: 3}
+
+
+def test_resetyaw_reads_nut_s_recorded_episodes_at_their_resets(tmp_path, capsys):
+    """``robosuite_diagnose.py resetyaw`` (round 54): the episodes of a held-out CSV binned by the yaw error
+    the env has at each placement's reset (placements [7, 2000003] ... [7, 2000006]: the first 0.16 rad, the
+    last, the failure, 1.32); another task's runs are refused."""
+    import csv
+    import runpy
+    from pathlib import Path
+
+    main = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "robosuite_diagnose.py"))["main"]
+    cols = ["task", "method", "seed", "train_steps", "outcomes", "eval_episodes", "placements", "episode_outcomes"]
+    for task in ("nut", "stack"):
+        with open(tmp_path / f"heldout_{task}.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols)
+            w.writerow([task, "compositional", 1, 100, "place_limit=1;success=3", 4, "7,2000003",
+                        "success success success place_limit"])
+    assert main(["resetyaw", "--csv", str(tmp_path / "heldout_nut.csv"), "--edges", "0.3,1.2"]) == 0
+    out = capsys.readouterr().out
+    assert "4 episodes of 1 runs on 4 placements" in out
+    assert "[0, 0.3) rad: 2 / 2" in out and "[0.3, 1.2) rad: 1 / 1" in out
+    assert "[1.2, inf) rad: 0 / 1 succeeded (0.000); failed: place_limit 1" in out
+    with pytest.raises(SystemExit, match="Nut runs"):
+        main(["resetyaw", "--csv", str(tmp_path / "heldout_stack.csv")])

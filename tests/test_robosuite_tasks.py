@@ -3366,3 +3366,20 @@ def test_reach_yaw_is_nut_s_option_read_from_the_yaw_column_and_refused_elsewher
     assert heldout_name("nut", replace(nut, reach_yaw=0.3)) == "heldout_yaw0.3.csv" and ZIGZAG_ONLY["reach_yaw"] == 0.0
     with pytest.raises(ConfigurationError, match="reach-yaw"):
         baseline_spec("nut", replace(nut, reach_yaw=0.3))
+
+
+def test_reset_yaw_table_bins_the_final_episodes_by_the_yaw_error_s_size_at_their_reset():
+    """``diagnose.reset_yaw_table`` (round 54): every run's episode counted once in the bin of its placement's
+    |yaw error| (an edge in the bin above it; a negative error by its size), with its success or failure; a
+    placement whose error is not a number is refused naming it."""
+    from robosuite_bridge.diagnose import reset_yaw_table
+
+    yaw = {(7, 1): 0.1, (7, 2): -0.3, (7, 3): 1.4, (5, 9): -1.5}
+    placed = {("nut", "compositional", 1): {(7, 1): "success", (7, 2): "place_limit", (7, 3): "success"},
+              ("nut", "compositional", 2): {(7, 1): "reach_limit", (7, 3): "place_limit", (5, 9): "place_limit"}}
+    rows = reset_yaw_table(placed, yaw.__getitem__, edges=(0.3, 1.2))
+    assert [(r["lo"], r["hi"]) for r in rows] == [(0.0, 0.3), (0.3, 1.2), (1.2, np.inf)]
+    assert [(r["n"], r["success"]) for r in rows] == [(2, 1), (1, 0), (3, 1)]
+    assert rows[0]["failures"] == Counter(reach_limit=1) and rows[2]["failures"] == Counter(place_limit=2)
+    with pytest.raises(ConfigurationError, match=r"placement \[7, 2\]"):
+        reset_yaw_table(placed, lambda pl: np.nan if pl == (7, 2) else 0.0)
