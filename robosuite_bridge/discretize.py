@@ -240,7 +240,8 @@ class ReachDiscretizer:
     yaw_edges: tuple[float, ...] = ()
     """Optional last axis: the hand's yaw error to the handle (rad, ``hand_yaw_error``; ``TaskSpec.reach_yaw``).
     While Nut's yaw servo turns the hand, the hand drifts sideways, up to 16 mm a step, the drift's sign the
-    error's (round 54).  The goal box is folded over it: reached is the offset box at any yaw."""
+    error's (round 54).  The goal box is folded over it: reached is the offset box at any yaw.  Not kept
+    (round 54: 205 / 250 against 229 without it)."""
 
     @property
     def grid(self) -> Grid:

@@ -166,7 +166,9 @@ class TaskSpec:
     Round 54: while the servo turns the hand (about 0.13 rad a step from an error of 1.3 rad), the hand
     drifts sideways, 12-16 mm a step above 0.5 rad, none below 0.15, and the final models of Nut's
     best arm placed 0.85 of the episodes whose reset's error was at least 1.2 rad against 0.94 below
-    0.3.  0: off (every run before round 54)."""
+    0.3.  0: off (every run before round 54).  An option, not kept: trained at 0.3 on seeds 25-29 with the
+    diagonals and ``reach_moved`` 0.01 it placed 205 / 250 in the authors' episode against 229 without it,
+    its failures slow places (round 54)."""
     place_grip: float | None = None
     """The gripper command (robosuite's accumulated one, +1 closed) at which place carries the object
     (``PlaceDiscretizer.grip``): its closed-grip commands step the command toward it instead of
