@@ -188,6 +188,9 @@ PHASE_OPTIONS = (
     ("--transport-y", "transport_y", bin_edges, "E1,E2", "Can: transport's y edges (m, containing 0.03; a leading minus needs --transport-y=-0.3,...)"),
     ("--place-commit", "place_commit", on_off, "on|off", "place's release commits: after its first open every move "
      "keeps the gripper opening (default: Nut on, Can and Stack off)"),
+    ("--centre-commit", "centre_commit", on_off, "on|off", "Nut: place's first centring step (an open while the "
+     "nut is 2 mm or more off the axis) commits the release: every later choice is executed as open until the "
+     "release begins (default off)"),
     ("--place-grip", "place_grip", grip_command, "CMD", "place carries the object at this gripper command "
      "(robosuite's accumulated one, +1 closed) instead of +1, so that open parts the fingers sooner (none: +1; "
      "default: the task's, none)"),
@@ -253,7 +256,7 @@ def phase_overrides(a) -> dict:
 
 
 ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "reach_rest": 0.0, "reach_frame": "world", "reach_yaw": 0.0,
-                               "diagonal": (), "descend": (), "place_grip": None}
+                               "diagonal": (), "descend": (), "place_grip": None, "centre_commit": False}
 """The ``TaskSpec`` fields of the zig-zag's phases that the baseline turns off (``baseline_spec``), with their off values."""
 
 
@@ -267,7 +270,7 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
             any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
-        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --reach-frame, --reach-yaw, --diagonal, --descend, --place-commit and "
+        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --reach-frame, --reach-yaw, --diagonal, --descend, --place-commit, --centre-commit and "
                                  "--place-grip change the zig-zag's episodes or phases, not the baseline's monolithic MDP")
     return replace(spec, **ZIGZAG_ONLY)
 
@@ -626,7 +629,7 @@ HELDOUT_SUFFIXES = (
     ("raise_height", "raise"), ("eval_pessimism", "p"), ("eval_stay", "stay"), ("eval_stay_phases", "stay"),
     ("reach_speed", "reach"), ("reach_rest", "rest"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("reach_frame", "frame"), ("reach_yaw", "yaw"),
     ("diagonal", "diag"),
-    ("descend", "desc"), ("commits", "commit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
+    ("descend", "desc"), ("commits", "commit"), ("centre_commit", "centrecommit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
     ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("lift_cmd", "liftcmd"), ("recycle_order", "order"),
     ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"),

@@ -187,6 +187,12 @@ class TaskSpec:
     while the gripper's command still fell closing the grip again (22 of 40 traced place phases began
     ``open`` more than once), yet committed, seeds 47-51 placed 219 / 250 in the authors' episode
     against 227 without it, their place no faster."""
+    centre_commit: bool = False
+    """Nut only (the place that centres, ``PlaceDiscretizer.centre_xy``): place's first centring step commits
+    the release (``PlaceDiscretizer.centre_commits``), every later choice executed as ``open`` until the
+    release begins.  Round 54 traced a draw's slow places to the release cells, where ``open`` is a
+    centring step while the nut is 2 mm or more off the axis and the policy chose ``open``, ``+z``, ``-z``,
+    ``open``, ... until the phase's last steps.  False: off (every run before round 55)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
@@ -364,6 +370,9 @@ class TaskSpec:
         if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
+        if not isinstance(self.centre_commit, bool) or (self.centre_commit and self.name != "nut"):
+            raise ConfigurationError(f"task {self.name!r}: centre_commit is on or off (a bool) of the place that centres "
+                                     f"the object before its release (Nut's), got {self.centre_commit!r}")
         if self.place_grip is not None and (isinstance(self.place_grip, bool) or not 0.0 <= self.place_grip <= 1.0
                                             or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_grip is a gripper command in [0, 1] of a place phase, "
@@ -886,6 +895,16 @@ class PlaceDiscretizer(_Phase):
         e = self.grip - float(np.asarray(F).reshape(-1)[CMD])
         return np.r_[m[:3], 0.0 if abs(e) < 0.1 else np.sign(e)]
 
+    def executed(self, a, F, ctx):
+        """``open`` for any choice once a centring step began and the release has not (``centre_commits``); else a."""
+        if self.centre_commits and ctx.get("centring", 0) and "release_at" not in ctx:
+            return int(np.flatnonzero(self.still)[0])
+        return a
+
+    def __post_init__(self):
+        if self.centre_commits and self.centre_xy <= 0:
+            raise ConfigurationError(f"place: centre_commits commits a centring that is off (centre_xy {self.centre_xy!r})")
+
     def _centring(self, F, ctx) -> bool:
         """Whether this ``open`` is a centring step (``centre_xy``), counting it."""
         if self.centre_xy <= 0 or ctx.get("centring", 0) >= self.centre_steps \
@@ -938,6 +957,12 @@ class PlaceDiscretizer(_Phase):
     with centring 12 / 12 / 12 (round 12).  Trained only with ``hold_yaw`` (fix 21)."""
     centre_gain: float = 4.0
     centre_steps: int = 8
+    centre_commits: bool = False
+    """With ``centre_xy``: the phase's first centring step commits the release.  Every later choice is
+    executed (and recorded) as ``open`` until the release begins, so the centring runs on to its end
+    (the offset under ``centre_xy``, or ``centre_steps`` steps) and the object is released.  Without
+    it the policy may move between centring steps, and the cell does not show how many of the phase's
+    ``centre_steps`` are left (``TaskSpec.centre_commit``; round 55)."""
     nominal_gain: float = 0.04
     release_box: tuple[float, float] = (0.015, 0.03)
     """Prior only: ``open`` is valued ``task_reward`` where the cell centre is within
@@ -1050,7 +1075,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             out.append(replace(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
                                if spec.name == "can" else
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
-                                                random_open_xy=0.05, centre_xy=0.002, hold_yaw=True)
+                                                random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
+                                                centre_commits=spec.centre_commit)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
                                hold_open=spec.commits, grip=spec.place_grip))

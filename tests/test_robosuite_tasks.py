@@ -1657,6 +1657,55 @@ def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
     assert P.command(OPEN, off, ctx)[3] == 1.0  # a new phase centres again
 
 
+def test_centre_commit_runs_the_centring_on_to_the_release():
+    """TaskSpec.centre_commit (round 55): after place's first centring step every choice is executed as
+    ``open`` until the release begins, so the centring runs on (the height held where it began) and the
+    nut is released; without it a move chosen between centring steps is executed.  After the release the
+    choices are free again (``hold_open`` keeps the gripper opening).  Nut only, a bool; the baseline
+    refuses it; it names its held-out CSVs."""
+    import argparse
+
+    from robosuite_bridge import study
+
+    P, off_P = phases_for(replace(TASKS["nut"], centre_commit=True))[2], phases_for("nut")[2]
+    assert P == replace(off_P, centre_commits=True) and not off_P.centre_commits
+    OPEN = int(np.flatnonzero(P.still)[0])
+    goal = (0.0, 0.0, TABLE + 0.17)
+    off = fv([0.008, -0.004, 1.0], [0.008, -0.004, 0.99], 0.05, 1.0, goal)  # 8.9 mm off the axis
+    for ph, chosen_after in ((P, OPEN), (off_P, 0)):
+        ctx: dict = {}
+        ph.start(off, ctx)
+        assert ph.executed(0, off, ctx) == 0  # no centring yet: a move is a move
+        a = ph.executed(OPEN, off, ctx)
+        assert ph.command(a, off, ctx)[3] == 1.0 and ctx["centring"] == 1
+        assert ph.executed(0, off, ctx) == chosen_after
+    ctx = {}
+    P.start(off, ctx)
+    steps = [P.command(P.executed(a, off, ctx), off, ctx) for a in [OPEN] + [0] * P.centre_steps]
+    assert all(c[3] == 1.0 and c[2] == 0.0 for c in steps[:P.centre_steps])  # centring, the height held
+    assert steps[-1][3] == -1.0 and "release_at" in ctx  # then the release
+    assert P.executed(0, off, ctx) == 0 and P.command(0, off, ctx)[3] == -1.0  # free again, the grip opening
+    P.start(off, ctx)
+    assert P.executed(0, off, ctx) == 0  # a new phase: not committed
+    near = fv([0.0015, 0.0, 1.0], [0.0015, 0.0, 0.99], 0.05, 1.0, goal)  # within 2 mm: released at once
+    assert P.command(P.executed(OPEN, near, ctx), near, ctx)[3] == -1.0 and P.executed(0, near, ctx) == 0
+    for task, bad in (("can", True), ("stack", True), ("nut", "on"), ("nut", 1)):
+        with pytest.raises(ConfigurationError, match="centre_commit is on or off"):
+            replace(TASKS[task], centre_commit=bad)
+    from robosuite_bridge.tasks import PlaceDiscretizer
+
+    with pytest.raises(ConfigurationError, match="centring that is off"):
+        PlaceDiscretizer(centre_commits=True)
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--centre-commit", "on"])) == {"centre_commit": True}
+    spec = replace(TASKS["nut"], centre_commit=True)
+    assert study.heldout_name("nut", spec) == "heldout_centrecommiton.csv"
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.baseline_spec("nut", spec)
+    assert study.baseline_spec("nut", replace(TASKS["nut"], centre_commit=False)) == study.baseline_spec("nut", TASKS["nut"])
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
