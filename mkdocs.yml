@@ -66,6 +66,7 @@ nav:
       - Round 52: rounds/round_52.md
       - Round 53: rounds/round_53.md
       - Round 54: rounds/round_54.md
+      - Round 55: rounds/round_55.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
