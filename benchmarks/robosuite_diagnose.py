@@ -57,6 +57,11 @@
     # how the training episodes begun after --after steps ended, explore and exploit apart
     # (success, or the phase they failed in), per seed and pooled
     python benchmarks/robosuite_diagnose.py outcomes --out DIR --task can --method recycle --seeds 15 --after 30000
+    # Nut: how those episodes' place phases centred, released and failed (an open that keeps the grip closed is a
+    # centring step): how many were centred, how many of those moved between centring and release, their success;
+    # the failures that fell, that never opened, and of those the ones that ended 3 cm or more below the goal, off its axis (round 55)
+    python benchmarks/robosuite_diagnose.py place --out DIR --task nut --seeds 5 --seed0 30 --after 15000 \
+        --diagonal reach,place --reach-moved 0.01 [--centre-commit on]
 
     # is the lift's cell Markov in the fingers' motion over the last step?  G tests within
     # (cell, action) strata against permutations (--exact-cmd on: the exact command too), and
@@ -71,7 +76,7 @@
     python benchmarks/robosuite_diagnose.py moves --out DIR --task can --seeds 5 --seed0 25 --phase 3 \
         --action +y*1 --rows z=0.85,0.9,0.94,0.98,1.05 --cols y=0.15,0.2,0.24,0.27,0.3
 
-``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``motion``, ``values``, ``moves``, ``pushed`` and ``rest`` read samples
+``release``, ``theorem3``, ``lift``, ``pairs``, ``outcomes``, ``place``, ``motion``, ``values``, ``moves``, ``pushed`` and ``rest`` read samples
 only, ``steps`` the study's CSVs (no simulator); ``trace``, ``drop``,
 ``grasp`` and ``descend`` run robosuite.
 """
@@ -105,6 +110,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     object_moves,
     object_pushed,
     pair_outcomes,
+    place_phases,
     push_sides,
     raised_and_held,
     release_ends,
@@ -167,11 +173,19 @@ def _outcome_text(kind: str, c: dict) -> str:
     return f"{kind} {c['success']} / {n} succeeded ({c['success'] / max(n, 1):.3f}), failed in {fails}"
 
 
+def _place_text(kind: str, c: dict) -> str:
+    unint = c["centred"] - c["interrupted"]
+    return (f"{kind} {c['phases']} place phases, {c['success']} succeeded; {c['centred']} centred, {c['interrupted']} "
+            f"of them interrupted ({c['success_interrupted']} succeeded), {unint} not ({c['success_uninterrupted']} "
+            f"succeeded); {c['released']} released; failed: {c['fell']} fell, {c['unopened']} never opened "
+            f"({c['unopened_low']} of them ended low, off the axis)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("release", "trace", "drop", "grasp", "descend", "theorem3", "lift", "pairs",
                                      "outcomes", "motion", "values", "moves", "hand", "pushed", "rest", "steps",
-                                     "resetyaw"))
+                                     "resetyaw", "place"))
     ap.add_argument("--out", help="release, trace, theorem3, lift, pairs, outcomes, motion: a study directory (OUT/<task>/<method>/seed_K/samples.npz)")
     ap.add_argument("--method", default="compositional", choices=("compositional", "reuse", "recycle"),
                     help="the runs read; trace and theorem3 build reuse's and recycle's models with their Lift samples")
@@ -217,8 +231,8 @@ def main(argv=None) -> int:
                     help="release: also count the failed episodes released within R (m) of the goal axis by the "
                          "object's dz to the goal after their last place step")
     ap.add_argument("--after", type=int, default=0, metavar="STEPS",
-                    help="outcomes: the training episodes begun at or after STEPS training steps")
-    ap.add_argument("--exploit-every", type=int, default=2, help="outcomes: the runs' --exploit-every")
+                    help="outcomes, place: the training episodes begun at or after STEPS training steps")
+    ap.add_argument("--exploit-every", type=int, default=2, help="outcomes, place: the runs' --exploit-every")
     ap.add_argument("--perms", type=int, default=20, help="motion: permutations of the null")
     ap.add_argument("--exact-cmd", choices=("on", "off"), default="off",
                     help="motion: strata by the gripper's exact accumulated command too")
@@ -406,6 +420,16 @@ def main(argv=None) -> int:
                     pooled[kind][key] += v
         print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, episodes begun at or after {a.after} "
               f"steps: " + "; ".join(_outcome_text(k, c) for k, c in pooled.items()))
+        return 0
+    if a.what == "place":
+        pooled = {}
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            res = place_phases(samples(seed), phases, a.after, a.exploit_every)
+            print(f"{a.task}/{a.method} seed {seed}: " + "; ".join(_place_text(k, c) for k, c in res.items()))
+            for kind, c in res.items():
+                pooled[kind] = {key: pooled.get(kind, {}).get(key, 0) + v for key, v in c.items()}
+        print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, episodes begun at or after {a.after} "
+              f"steps: " + "; ".join(_place_text(k, c) for k, c in pooled.items()))
         return 0
     if a.what == "motion":
         i = next(k for k, ph in enumerate(phases) if isinstance(ph, LiftPhase))

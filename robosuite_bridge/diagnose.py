@@ -317,6 +317,57 @@ def _released(data: TaskSamples, phases):
     return P, place, np.flatnonzero(m)[first]
 
 
+def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2, low: float = 0.03,
+                 off: float = 0.005) -> dict:
+    """Round 55 (``PlaceDiscretizer.centre_xy``, ``TaskSpec.centre_commit``): how the place phases of a run's
+    training episodes begun at or after ``after`` steps centred, released and failed, explore and exploit
+    apart.  An ``open`` sample is a release where the gripper's accumulated command fell (or stayed at -1),
+    else a centring step (the grip held closed).  Per kind: ``phases``, ``success``; ``centred``, the phases
+    with a centring step, ``interrupted``, the centred ones with a move chosen after their first centring
+    step and before their first release (or the phase's end), and the successes of each
+    (``success_interrupted``, ``success_uninterrupted``); ``released``; of the failures, ``fell`` (the
+    phase's abort at its last step), ``unopened`` (no ``open`` at all) and ``unopened_low``, those whose
+    object ended ``low`` m or more below the goal and ``off`` m or more off its axis."""
+    P = phases[-1]
+    if not isinstance(P, PlaceDiscretizer):
+        raise ConfigurationError(f"place phases need a place phase last, not {P.name}")
+    ep = data.episode
+    if len(ep) and np.any(np.diff(ep) < 0):
+        raise ConfigurationError("place phases need the samples in episode order (a run's samples.npz)")
+    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+    begun = np.repeat(first, np.diff(np.append(first, len(ep))))  # training steps before each sample's episode
+    m = (data.phase == len(phases) - 1) & (begun >= after)
+    e, F, F2 = ep[m], data.F[m], data.F2[m]
+    opened = np.isin(data.action[m], np.flatnonzero(P.still))
+    c0, c1 = F[:, CMD], F2[:, CMD]
+    release = opened & ((c1 < c0 - 0.05) | ((c0 <= -0.95) & (c1 <= -0.95)))
+    centring = opened & ~release
+    eps, inv = np.unique(e, return_inverse=True)
+    pos, big = np.arange(len(e)), len(e) + 1
+    first_c, first_r = np.full(len(eps), big), np.full(len(eps), big)
+    np.minimum.at(first_c, inv[centring], pos[centring])
+    np.minimum.at(first_r, inv[release], pos[release])
+    between = ~opened & (pos > first_c[inv]) & (pos < first_r[inv])
+    count = lambda w: np.bincount(inv, weights=w, minlength=len(eps)) > 0  # noqa: E731
+    interrupted, won, any_open = count(between), count(data.success[m]), count(opened)
+    centred, released = first_c < big, first_r < big
+    last = np.flatnonzero(np.diff(inv, append=len(eps)))  # each phase's last sample
+    end = P.offset(F2[last])
+    fell = np.array([P.abort(f, {}) for f in F2[last]], dtype=bool)
+    lowered = (end[:, 2] <= -low) & (np.hypot(end[:, 0], end[:, 1]) >= off)
+    exploit = is_exploit(eps, exploit_every)
+    out = {}
+    for kind, k in (("explore", ~exploit), ("exploit", exploit)):
+        lost = k & ~won
+        out[kind] = {"phases": int(k.sum()), "success": int((k & won).sum()), "centred": int((k & centred).sum()),
+                     "interrupted": int((k & interrupted).sum()), "success_interrupted": int((k & interrupted & won).sum()),
+                     "success_uninterrupted": int((k & centred & ~interrupted & won).sum()),
+                     "released": int((k & released).sum()), "fell": int((lost & fell).sum()),
+                     "unopened": int((lost & ~any_open & ~fell).sum()),
+                     "unopened_low": int((lost & ~any_open & ~fell & lowered).sum())}
+    return out
+
+
 def release_offsets(data: TaskSamples, phases) -> tuple[np.ndarray, np.ndarray]:
     """Per episode whose last (place) phase commanded ``open``: the object - goal offset
     (dx, dy, dz) before its first ``open``, and whether the episode succeeded."""

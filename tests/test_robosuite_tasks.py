@@ -1900,6 +1900,40 @@ def test_release_offsets_take_each_episodes_first_open_of_the_last_phase():
     assert [(t["r_lo"], t["dz_lo"], t["n"], t["success"]) for t in table] == [(0.003, -np.inf, 1, 1.0), (0.01, 0.01, 1, 0.0)]
 
 
+def test_place_phases_tell_centring_from_release_and_count_the_failures_ends():
+    """``diagnose.place_phases`` (round 55): an ``open`` whose gripper command held is a centring step, one whose
+    command fell (or stayed at -1) a release; a move after the first centring step and before the release
+    interrupts it; failures by how they ended; episodes begun before ``after`` and other phases left out."""
+    from robosuite_bridge.diagnose import place_phases
+
+    phases = phases_for("nut")
+    P = phases[2]
+    OPEN = int(np.flatnonzero(P.still)[0])
+    g = np.array([0.0, 0.0, TABLE + 0.17])
+    rows = [  # (episode, phase, action, object - goal offset after the step, command before, after, success)
+        (0, 2, OPEN, [0.004, 0, 0], 1.0, 1.0, False), (0, 2, 0, [0.004, 0, 0], 1.0, 1.0, False),  # interrupted
+        (0, 2, OPEN, [0.001, 0, 0], 1.0, 0.8, True),
+        (1, 1, OPEN, [0.3, 0, 0], 1.0, 1.0, False),  # the lift: not place's
+        (1, 2, OPEN, [0.004, 0, 0], 1.0, 1.0, False), (1, 2, OPEN, [0.001, 0, 0], 1.0, 0.8, False),
+        (1, 2, 0, [0.001, 0, -0.16], 0.8, 0.6, False),  # centred, not interrupted, released; then fell
+        (2, 2, 0, [0.02, 0, -0.04], 1.0, 1.0, False), (2, 2, 0, [0.02, 0, -0.05], 1.0, 1.0, False),  # never opened, low
+        (3, 2, OPEN, [0.001, 0, 0], -1.0, -1.0, True),  # a release at -1: not centred
+        (4, 2, 0, [0.02, 0, 0.01], 1.0, 1.0, False),  # never opened, not low
+        (5, 2, 0, [0.02, 0, -0.16], 1.0, 1.0, False)]  # fell, never opened: counted as fell
+    F = np.array([fv(g, g, 0.05, r[4], g) for r in rows])
+    F2 = np.array([fv(g + r[3], g + r[3], 0.05, r[5], g) for r in rows])
+    d = TaskSamples(F, F2, np.array([r[1] for r in rows], np.int8), np.array([r[2] for r in rows], np.int16),
+                    np.array([r[6] for r in rows]), np.array([r[0] for r in rows], np.int64))
+    out = place_phases(d, phases, exploit_every=0)
+    assert out["exploit"]["phases"] == 0
+    assert out["explore"] == {"phases": 6, "success": 2, "centred": 2, "interrupted": 1, "success_interrupted": 1,
+                              "success_uninterrupted": 0, "released": 3, "fell": 2, "unopened": 2, "unopened_low": 1}
+    later = place_phases(d, phases, after=3, exploit_every=0)["explore"]  # episode 0 began at step 0: left out
+    assert later["phases"] == 5 and later["interrupted"] == 0
+    with pytest.raises(ConfigurationError, match="place phase last"):
+        place_phases(d, phases[:2])
+
+
 def test_lift_starts_give_how_far_the_object_was_pushed_before_it_was_lost():
     """``lift_starts``' ``pushed``: the largest hand-object xy distance after a lift step, the
     step that lost the object left out; ``lift --rows pushed=0.015`` bins the lifts by it."""
