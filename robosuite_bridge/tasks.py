@@ -193,6 +193,10 @@ class TaskSpec:
     release begins.  Round 54 traced a draw's slow places to the release cells, where ``open`` is a
     centring step while the nut is 2 mm or more off the axis and the policy chose ``open``, ``+z``, ``-z``,
     ``open``, ... until the phase's last steps.  False: off (every run before round 55)."""
+    centre_height: str = "held"
+    """Nut only (``PlaceDiscretizer.centre_to_goal``): the height place's centring steps servo the nut to:
+    ``held``, where that ``open`` began (every run before round 55), or ``goal``, the goal's, so that a nut
+    lowered onto the peg's top off the axis is lifted off it as it is centred."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
@@ -373,6 +377,9 @@ class TaskSpec:
         if not isinstance(self.centre_commit, bool) or (self.centre_commit and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: centre_commit is on or off (a bool) of the place that centres "
                                      f"the object before its release (Nut's), got {self.centre_commit!r}")
+        if self.centre_height not in CENTRE_HEIGHTS or (self.centre_height != "held" and self.name != "nut"):
+            raise ConfigurationError(f"task {self.name!r}: centre_height is one of {list(CENTRE_HEIGHTS)}, goal for "
+                                     f"the place that centres the object before its release (Nut's); got {self.centre_height!r}")
         if self.place_grip is not None and (isinstance(self.place_grip, bool) or not 0.0 <= self.place_grip <= 1.0
                                             or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_grip is a gripper command in [0, 1] of a place phase, "
@@ -403,6 +410,9 @@ class TaskSpec:
 
 REACH_FRAMES = ("world", "handle")
 """``TaskSpec.reach_frame``'s values."""
+
+CENTRE_HEIGHTS = ("held", "goal")
+"""``TaskSpec.centre_height``'s values."""
 
 NUT_PEG_XY = (0.23, -0.10)
 """The round peg's (peg2's) xy in NutAssemblyRound's arena (m, fixed; tests/test_robosuite_sim.py): Nut's goal
@@ -873,10 +883,9 @@ class PlaceDiscretizer(_Phase):
         F = np.asarray(F)
         if not np.any(m[:3]):
             if "release_at" not in ctx and self._centring(F, ctx):
-                z0 = ctx.setdefault("centre_z", F[HAND][2])
                 e = self.offset(F)[0]
-                return self.carry(np.r_[np.clip(self.centre_gain * np.r_[-e[:2], z0 - F[HAND][2]] / 0.05, -1.0, 1.0),
-                                        1.0], F)
+                dz = -e[2] if self.centre_to_goal else ctx.setdefault("centre_z", F[HAND][2]) - F[HAND][2]
+                return self.carry(np.r_[np.clip(self.centre_gain * np.r_[-e[:2], dz] / 0.05, -1.0, 1.0), 1.0], F)
             at = ctx.setdefault("release_at", F[HAND].copy())
             if self.release_hold_gain > 0:
                 m[:3] = np.clip(self.release_hold_gain * (at - F[HAND]) / 0.05, -1.0, 1.0)
@@ -902,8 +911,9 @@ class PlaceDiscretizer(_Phase):
         return a
 
     def __post_init__(self):
-        if self.centre_commits and self.centre_xy <= 0:
-            raise ConfigurationError(f"place: centre_commits commits a centring that is off (centre_xy {self.centre_xy!r})")
+        if (self.centre_commits or self.centre_to_goal) and self.centre_xy <= 0:
+            raise ConfigurationError(f"place: centre_commits and centre_to_goal change a centring that is off "
+                                     f"(centre_xy {self.centre_xy!r})")
 
     def _centring(self, F, ctx) -> bool:
         """Whether this ``open`` is a centring step (``centre_xy``), counting it."""
@@ -957,6 +967,11 @@ class PlaceDiscretizer(_Phase):
     with centring 12 / 12 / 12 (round 12).  Trained only with ``hold_yaw`` (fix 21)."""
     centre_gain: float = 4.0
     centre_steps: int = 8
+    centre_to_goal: bool = False
+    """With ``centre_xy``: the centring steps servo the object to the goal's height too, instead of holding
+    the height where that ``open`` began (``TaskSpec.centre_height`` goal; round 55).  Traced (round 55): a
+    nut lowered onto the peg's top 4-5 mm off the axis (3.2 cm below the goal, the handle 8 mm above the
+    peg) did not move as the centring moved the hand, and its release there left it beside the peg."""
     centre_commits: bool = False
     """With ``centre_xy``: the phase's first centring step commits the release.  Every later choice is
     executed (and recorded) as ``open`` until the release begins, so the centring runs on to its end
@@ -1076,7 +1091,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                if spec.name == "can" else
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
-                                                centre_commits=spec.centre_commit)
+                                                centre_commits=spec.centre_commit,
+                                                centre_to_goal=spec.centre_height == "goal")
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
                                hold_open=spec.commits, grip=spec.place_grip))

@@ -1706,6 +1706,33 @@ def test_centre_commit_runs_the_centring_on_to_the_release():
     assert study.baseline_spec("nut", replace(TASKS["nut"], centre_commit=False)) == study.baseline_spec("nut", TASKS["nut"])
 
 
+def test_centre_height_goal_centres_the_nut_at_the_goals_height():
+    """TaskSpec.centre_height goal (round 55): the centring steps servo the nut's height to the goal's
+    (a nut 5 mm below it: up, gain ``centre_gain``; above it: down) instead of holding the height where that
+    ``open`` began; xy as before, the grip closed; the release unchanged.  Nut only; the baseline refuses it."""
+    from robosuite_bridge import study
+
+    held, P = phases_for("nut")[2], phases_for(replace(TASKS["nut"], centre_height="goal"))[2]
+    assert P == replace(held, centre_to_goal=True) and not held.centre_to_goal
+    OPEN = int(np.flatnonzero(P.still)[0])
+    goal = (0.0, 0.0, TABLE + 0.17)
+    for dz, want in ((-0.005, 0.4), (0.0025, -0.2)):
+        low = fv([0.008, -0.004, goal[2] + dz + 0.01], [0.008, -0.004, goal[2] + dz], 0.05, 1.0, goal)
+        for ph, z in ((P, want), (held, 0.0)):
+            ctx: dict = {}
+            ph.start(low, ctx)
+            assert np.allclose(ph.command(OPEN, low, ctx), [-0.64, 0.32, z, 1.0]) and "release_at" not in ctx
+    near = fv([0.001, 0.0, 1.0], [0.001, 0.0, goal[2] - 0.03], 0.05, 1.0, goal)  # on the axis: released at once
+    assert P.command(OPEN, near, {})[3] == -1.0
+    for task, bad in (("can", "goal"), ("nut", "up"), ("stack", "goal")):
+        with pytest.raises(ConfigurationError, match="centre_height is one of"):
+            replace(TASKS[task], centre_height=bad)
+    spec = replace(TASKS["nut"], centre_height="goal")
+    assert study.heldout_name("nut", spec) == "heldout_centregoal.csv"
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.baseline_spec("nut", spec)
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
