@@ -192,11 +192,16 @@ class TaskSpec:
     the release (``PlaceDiscretizer.centre_commits``), every later choice executed as ``open`` until the
     release begins.  Round 54 traced a draw's slow places to the release cells, where ``open`` is a
     centring step while the nut is 2 mm or more off the axis and the policy chose ``open``, ``+z``, ``-z``,
-    ``open``, ... until the phase's last steps.  False: off (every run before round 55)."""
+    ``open``, ... until the phase's last steps.  False: off (every run before round 55).  An option, not
+    confirmed (round 55, with the diagonals and ``reach_moved`` 0.01, the authors' episode): trained on seeds
+    30-34 it placed 226 / 250 against 204 without it (McNemar p 0.005), on seeds 25-29 227 against 229."""
     centre_height: str = "held"
     """Nut only (``PlaceDiscretizer.centre_to_goal``): the height place's centring steps servo the nut to:
     ``held``, where that ``open`` began (every run before round 55), or ``goal``, the goal's, so that a nut
-    lowered onto the peg's top off the axis is lifted off it as it is centred."""
+    lowered onto the peg's top off the axis is lifted off it as it is centred.  An option, not kept (round 55,
+    with the diagonals, ``reach_moved`` 0.01 and ``centre_commit``, seeds 30-34): 133 / 250 in the authors'
+    episode, two seeds of five never placing a nut; at evaluation only on models trained without it 169 / 250
+    against their 204."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
