@@ -122,6 +122,15 @@ def hand_moves(data: TaskSamples, i: int, n_actions: int, min_n: int = 20) -> li
             for k in np.flatnonzero(n >= min_n)]
 
 
+def episode_starts(data: TaskSamples, what: str) -> np.ndarray:
+    """The index of each episode's first sample (the training steps before it) in a run's samples, which must be
+    in episode order (a run's ``samples.npz``; ``what`` names the caller in the error)."""
+    ep = data.episode
+    if len(ep) and np.any(np.diff(ep) < 0):
+        raise ConfigurationError(f"{what} needs the samples in episode order (a run's samples.npz)")
+    return np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+
+
 def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2) -> dict:
     """How a run's training episodes begun at or after ``after`` training steps ended, for its
     explore and its exploit episodes (``study.is_exploit``; the exploit ones run the policy the
@@ -129,10 +138,7 @@ def training_outcomes(data: TaskSamples, phases, after: int = 0, exploit_every: 
     counts ``{"episodes", "success", <phase name>: the failures that ended in that phase}``.
     Hundreds of episodes per run where a checkpoint has 10: a finer yardstick of a change to one
     phase, though not the issue's (their models change along the way)."""
-    ep = data.episode
-    if len(ep) and np.any(np.diff(ep) < 0):
-        raise ConfigurationError("training outcomes need the samples in episode order (a run's samples.npz)")
-    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+    ep, first = data.episode, episode_starts(data, "training outcomes")
     length = np.diff(np.append(first, len(ep)))
     last, begun = first + length - 1, np.cumsum(length) - length  # begun: training steps before each episode
     keep = begun >= after
@@ -153,8 +159,7 @@ def object_pushed(data: TaskSamples, i: int = 0, dist: float = 0.01, plane: bool
     ``plane``, ``tasks.pushed``).  ``{"phases", "pushed", "rows"}``, rows: each pushed episode's first
     such sample (its index in ``data``)."""
     ep = data.episode
-    if len(ep) and np.any(np.diff(ep) < 0):
-        raise ConfigurationError("object_pushed needs the samples in episode order (a run's samples.npz)")
+    episode_starts(data, "object_pushed")
     inside = data.phase == i
     far = inside & (object_moved(data, plane)[1] > dist)
     rows = np.flatnonzero(far)
@@ -331,10 +336,7 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     P = phases[-1]
     if not isinstance(P, PlaceDiscretizer):
         raise ConfigurationError(f"place phases need a place phase last, not {P.name}")
-    ep = data.episode
-    if len(ep) and np.any(np.diff(ep) < 0):
-        raise ConfigurationError("place phases need the samples in episode order (a run's samples.npz)")
-    first = np.flatnonzero(np.diff(ep, prepend=ep[:1] - 1))
+    ep, first = data.episode, episode_starts(data, "place phases")
     begun = np.repeat(first, np.diff(np.append(first, len(ep))))  # training steps before each sample's episode
     m = (data.phase == len(phases) - 1) & (begun >= after)
     e, F, F2 = ep[m], data.F[m], data.F2[m]
