@@ -330,7 +330,9 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     else a centring step (the grip held closed).  Per kind: ``phases``, ``success``; ``centred``, the phases
     with a centring step, ``interrupted``, the centred ones with a move chosen after their first centring
     step and before their first release (or the phase's end), and the successes of each
-    (``success_interrupted``, ``success_uninterrupted``); ``released``; of the failures, ``fell`` (the
+    (``success_interrupted``, ``success_uninterrupted``); ``released``; ``dragged``, the phases with a move chosen
+    after their first release while the command was still above 0, the fingers closed on the object (round 56),
+    and its successes (``success_dragged``); of the failures, ``fell`` (the
     phase's abort at its last step), ``unopened`` (no ``open`` at all) and ``unopened_low``, those whose
     object ended ``low`` m or more below the goal and ``off`` m or more off its axis."""
     P = phases[-1]
@@ -350,8 +352,9 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     np.minimum.at(first_c, inv[centring], pos[centring])
     np.minimum.at(first_r, inv[release], pos[release])
     between = ~opened & (pos > first_c[inv]) & (pos < first_r[inv])
+    holding = ~opened & (pos > first_r[inv]) & (c0 > 0)
     count = lambda w: np.bincount(inv, weights=w, minlength=len(eps)) > 0  # noqa: E731
-    interrupted, won, any_open = count(between), count(data.success[m]), count(opened)
+    interrupted, won, any_open, dragged = count(between), count(data.success[m]), count(opened), count(holding)
     centred, released = first_c < big, first_r < big
     last = np.flatnonzero(np.diff(inv, append=len(eps)))  # each phase's last sample
     end = P.offset(F2[last])
@@ -364,7 +367,8 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
         out[kind] = {"phases": int(k.sum()), "success": int((k & won).sum()), "centred": int((k & centred).sum()),
                      "interrupted": int((k & interrupted).sum()), "success_interrupted": int((k & interrupted & won).sum()),
                      "success_uninterrupted": int((k & centred & ~interrupted & won).sum()),
-                     "released": int((k & released).sum()), "fell": int((lost & fell).sum()),
+                     "released": int((k & released).sum()), "dragged": int((k & dragged).sum()),
+                     "success_dragged": int((k & dragged & won).sum()), "fell": int((lost & fell).sum()),
                      "unopened": int((lost & ~any_open & ~fell).sum()),
                      "unopened_low": int((lost & ~any_open & ~fell & lowered).sum())}
     return out
