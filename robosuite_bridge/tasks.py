@@ -202,6 +202,12 @@ class TaskSpec:
     with the diagonals, ``reach_moved`` 0.01 and ``centre_commit``, seeds 30-34): 133 / 250 in the authors'
     episode, two seeds of five never placing a nut; at evaluation only on models trained without it 169 / 250
     against their 204."""
+    place_floor: float = 0.0
+    """Nut only (``PlaceDiscretizer.floor_z``): the lowest object - goal height (m, below 0) to which place's
+    moves lower the nut while it is held, so that it is not lowered onto the peg's top off the axis, where
+    centring moves the hand and not the nut (round 55; 40 of the 102 failed exploit place phases of its arm
+    never opened and ended 3 cm or more below the goal, 5 mm or more off the axis).  0: off (every run
+    before round 56)."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
@@ -385,6 +391,10 @@ class TaskSpec:
         if self.centre_height not in CENTRE_HEIGHTS or (self.centre_height != "held" and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: centre_height is one of {list(CENTRE_HEIGHTS)}, goal for "
                                      f"the place that centres the object before its release (Nut's); got {self.centre_height!r}")
+        if isinstance(self.place_floor, bool) or not -0.06 <= self.place_floor <= 0.0 or \
+                (self.place_floor and self.name != "nut"):
+            raise ConfigurationError(f"task {self.name!r}: place_floor is a height below the goal in [-0.06, 0] (m; 0: "
+                                     f"off) of the place that centres the object (Nut's), got {self.place_floor!r}")
         if self.place_grip is not None and (isinstance(self.place_grip, bool) or not 0.0 <= self.place_grip <= 1.0
                                             or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_grip is a gripper command in [0, 1] of a place phase, "
@@ -883,7 +893,7 @@ class PlaceDiscretizer(_Phase):
         ``centre_steps`` centring steps a phase (grip closed); then, with ``release_hold_gain``
         > 0, the hand is servoed to where the current run of ``open`` began.  With
         ``hold_open``, every action after the first release of the phase keeps the gripper
-        opening."""
+        opening; before it, with ``floor_z``, a move lowers the object no lower than it."""
         m = self.moves[int(a)].copy()
         F = np.asarray(F)
         if not np.any(m[:3]):
@@ -899,6 +909,8 @@ class PlaceDiscretizer(_Phase):
         else:
             ctx.pop("release_at", None)
             ctx.pop("centre_z", None)
+            if self.floor_z and m[2] < 0:
+                m[2] = max(m[2], min(0.0, (self.floor_z - self.offset(F)[0, 2]) / 0.05))
         return self.carry(m, F)
 
     def carry(self, m, F):
@@ -977,6 +989,10 @@ class PlaceDiscretizer(_Phase):
     the height where that ``open`` began (``TaskSpec.centre_height`` goal; round 55).  Traced (round 55): a
     nut lowered onto the peg's top 4-5 mm off the axis (3.2 cm below the goal, the handle 8 mm above the
     peg) did not move as the centring moved the hand, and its release there left it beside the peg."""
+    floor_z: float = 0.0
+    """< 0: before the phase's release, a move's -z command is raised to at most lower the object to the
+    goal's height + ``floor_z`` at OSC's nominal 5 cm per unit command (``TaskSpec.place_floor``; round 56).
+    0: off."""
     centre_commits: bool = False
     """With ``centre_xy``: the phase's first centring step commits the release.  Every later choice is
     executed (and recorded) as ``open`` until the release begins, so the centring runs on to its end
@@ -1097,7 +1113,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
                                                 centre_commits=spec.centre_commit,
-                                                centre_to_goal=spec.centre_height == "goal")
+                                                centre_to_goal=spec.centre_height == "goal", floor_z=spec.place_floor)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
                                hold_open=spec.commits, grip=spec.place_grip))

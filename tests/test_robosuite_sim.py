@@ -229,6 +229,45 @@ def test_nut_open_centring_places_a_nut_released_off_the_axis():
         env.close()
 
 
+def test_nut_place_floor_keeps_a_nut_lowered_off_the_axis_above_the_peg_top():
+    """Carried 8 mm off the peg's axis 1 cm below the goal, ten steps of place's ``-z*1`` lower the nut past 3 cm
+    below the goal, the height of the nut round 55's trace found stuck on the peg's top (measured: to -4.9 cm);
+    with ``place_floor`` -0.025 (round 56) it stays above -3 cm (measured: -2.5 cm at the tenth step), and the
+    phase's ``open`` then places it."""
+    import dataclasses
+
+    from robosuite_bridge.diagnose import _servo, scripted_grasp
+    from robosuite_bridge.discretize import HAND
+    from robosuite_bridge.tasks import GOAL, OBJ, TaskEnv, phases_for, send_command
+
+    free = phases_for("nut")[-1]
+    env = TaskEnv("nut", 0)
+    try:
+        lowest = {}
+        for floor in (0.0, -0.025):
+            P = dataclasses.replace(free, floor_z=floor)
+            down = [P.action_name(a) for a in range(P.n_actions)].index("-z*1")
+            opening = int(np.flatnonzero(P.still)[0])
+            scripted_grasp(env, [7, 2_000_000], 0.15)
+            F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - np.array([0.008, 0.0, -0.01])), 1.0, 40)
+            ctx: dict = {}
+            P.start(F, ctx)
+            z = []
+            for _ in range(10):
+                send_command(env, P.command(down, env.feature_vector(), ctx), P.hold_yaw)
+                z.append(env.feature_vector()[OBJ][2] - env.feature_vector()[GOAL][2])
+            lowest[floor] = min(z)
+            if floor:
+                for _ in range(25 + P.centre_steps):
+                    send_command(env, P.command(opening, env.feature_vector(), ctx), P.hold_yaw)
+                    if env.success():
+                        break
+                assert env.success()
+        assert lowest[0.0] <= -0.03 < lowest[-0.025]
+    finally:
+        env.close()
+
+
 def test_nut_place_turns_a_handle_pointing_away_sideways_and_keeps_the_nut():
     """Fix 25 (``TaskSpec.turn_handle``): after a scripted grasp and rise, closed-grip place
     commands (the yaw held) turn the handle off the +x half-plane onto the nearer of +-90

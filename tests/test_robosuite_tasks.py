@@ -1733,6 +1733,37 @@ def test_centre_height_goal_centres_the_nut_at_the_goals_height():
         study.baseline_spec("nut", spec)
 
 
+def test_place_floor_keeps_the_held_nut_above_the_pegs_top():
+    """TaskSpec.place_floor (round 56): while place holds the nut (before the phase's release) a move's -z command
+    is raised so that, at OSC's nominal 5 cm per unit command, it lowers the nut no lower than the goal + floor:
+    at 5 mm above it -z*1 becomes -0.1, at or below it 0; +z, the xy channels, the gripper, and every move after the
+    release are unchanged.  Nut only (a negative height; 0 off); the baseline refuses it."""
+    from robosuite_bridge import study
+
+    free, P = phases_for("nut")[2], phases_for(replace(TASKS["nut"], place_floor=-0.025))[2]
+    assert P == replace(free, floor_z=-0.025) and free.floor_z == 0.0
+    name = [P.action_name(a) for a in range(P.n_actions)]
+    DOWN, UP, OPEN = name.index("-z*1"), name.index("+z*1"), int(np.flatnonzero(P.still)[0])
+    goal = (0.0, 0.0, TABLE + 0.17)
+    for dz, want in ((-0.02, -0.1), (-0.025, 0.0), (-0.04, 0.0), (0.2, -1.0)):
+        F = fv([0.008, 0.0, goal[2] + dz + 0.01], [0.008, 0.0, goal[2] + dz], 0.05, 1.0, goal)
+        assert np.allclose(P.command(DOWN, F, {}), [0.0, 0.0, want, 1.0])
+        assert np.allclose(free.command(DOWN, F, {}), [0.0, 0.0, -1.0, 1.0])
+        assert np.allclose(P.command(UP, F, {}), free.command(UP, F, {}))
+    low = fv([0.008, 0.0, goal[2] - 0.02], [0.008, 0.0, goal[2] - 0.03], 0.05, 1.0, goal)
+    ctx: dict = {}
+    P.start(low, ctx)
+    P.command(OPEN, fv([0.001, 0.0, 1.0], [0.001, 0.0, goal[2] - 0.03], 0.05, 1.0, goal), ctx)  # released at once
+    assert "release_at" in ctx and np.allclose(P.command(DOWN, low, ctx), [0.0, 0.0, -1.0, -1.0])
+    for task, bad in (("can", -0.025), ("stack", -0.025), ("nut", 0.01), ("nut", True)):
+        with pytest.raises(ConfigurationError, match="place_floor is"):
+            replace(TASKS[task], place_floor=bad)
+    spec = replace(TASKS["nut"], place_floor=-0.025)
+    assert study.heldout_name("nut", spec) == "heldout_floor-0.025.csv"
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.baseline_spec("nut", spec)
+
+
 def test_can_bins_and_nominal_priors():
     from robosuite_bridge.tasks import WIDE_XY, raise_edges
 
