@@ -330,7 +330,7 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     else a centring step (the grip held closed).  Per kind: ``phases``, ``success``; ``centred``, the phases
     with a centring step, ``interrupted``, the centred ones with a move chosen after their first centring
     step and before their first release (or the phase's end), and the successes of each
-    (``success_interrupted``, ``success_uninterrupted``); ``released``; ``dragged``, the phases with a move chosen
+    (``success_interrupted``, ``success_uninterrupted``); ``released`` and its successes (``success_released``); ``dragged``, the phases with a move chosen
     after their first release while the command was still above 0, the fingers closed on the object (round 56),
     and its successes (``success_dragged``); of the failures, ``fell`` (the
     phase's abort at its last step), ``unopened`` (no ``open`` at all) and ``unopened_low``, those whose
@@ -367,7 +367,8 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
         out[kind] = {"phases": int(k.sum()), "success": int((k & won).sum()), "centred": int((k & centred).sum()),
                      "interrupted": int((k & interrupted).sum()), "success_interrupted": int((k & interrupted & won).sum()),
                      "success_uninterrupted": int((k & centred & ~interrupted & won).sum()),
-                     "released": int((k & released).sum()), "dragged": int((k & dragged).sum()),
+                     "released": int((k & released).sum()), "success_released": int((k & released & won).sum()),
+                     "dragged": int((k & dragged).sum()),
                      "success_dragged": int((k & dragged & won).sum()), "fell": int((lost & fell).sum()),
                      "unopened": int((lost & ~any_open & ~fell).sum()),
                      "unopened_low": int((lost & ~any_open & ~fell & lowered).sum())}

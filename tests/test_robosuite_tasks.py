@@ -1987,7 +1987,7 @@ def test_place_phases_tell_centring_from_release_and_count_the_failures_ends():
     out = place_phases(d, phases, exploit_every=0)
     assert out["exploit"]["phases"] == 0
     assert out["explore"] == {"phases": 6, "success": 2, "centred": 2, "interrupted": 1, "success_interrupted": 1,
-                              "success_uninterrupted": 0, "released": 3, "dragged": 1, "success_dragged": 0,
+                              "success_uninterrupted": 0, "released": 3, "success_released": 2, "dragged": 1, "success_dragged": 0,
                               "fell": 2, "unopened": 2, "unopened_low": 1}
     later = place_phases(d, phases, after=3, exploit_every=0)["explore"]  # episode 0 began at step 0: left out
     assert later["phases"] == 5 and later["interrupted"] == 0 and later["dragged"] == 1
