@@ -193,6 +193,8 @@ PHASE_OPTIONS = (
      "release begins (default off)"),
     ("--centre-height", "centre_height", str, "held|goal", "Nut: the height place's centring steps servo the nut "
      "to: where that open began (held, the default) or the goal's, lifting a nut lowered onto the peg off it"),
+    ("--release-commit", "release_commit", on_off, "on|off", "Nut: once place's release began every choice is "
+     "executed as open until the fingers are wide, the hand held while the nut slides down the peg (default off)"),
     ("--place-floor", "place_floor", float, "DZ", "Nut: while place holds the nut its moves lower it no lower "
      "than the goal + DZ (m, below 0), keeping it off the peg's top (default 0: off)"),
     ("--place-grip", "place_grip", grip_command, "CMD", "place carries the object at this gripper command "
@@ -261,7 +263,7 @@ def phase_overrides(a) -> dict:
 
 ZIGZAG_ONLY: dict[str, Any] = {"reach_moved": 0.0, "reach_rest": 0.0, "reach_frame": "world", "reach_yaw": 0.0,
                                "diagonal": (), "descend": (), "place_grip": None, "centre_commit": False,
-                               "centre_height": "held", "place_floor": 0.0}
+                               "centre_height": "held", "place_floor": 0.0, "release_commit": False}
 """The ``TaskSpec`` fields of the zig-zag's phases that the baseline turns off (``baseline_spec``), with their off values."""
 
 
@@ -275,7 +277,7 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
             any(getattr(spec, f) not in (off, getattr(d, f)) for f, off in ZIGZAG_ONLY.items()):
-        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --reach-frame, --reach-yaw, --diagonal, --descend, --place-commit, --centre-commit, --centre-height, --place-floor and "
+        raise ConfigurationError("--authors-episode, --reach-moved, --reach-rest, --reach-frame, --reach-yaw, --diagonal, --descend, --place-commit, --centre-commit, --centre-height, --place-floor, --release-commit and "
                                  "--place-grip change the zig-zag's episodes or phases, not the baseline's monolithic MDP")
     return replace(spec, **ZIGZAG_ONLY)
 
@@ -634,7 +636,7 @@ HELDOUT_SUFFIXES = (
     ("raise_height", "raise"), ("eval_pessimism", "p"), ("eval_stay", "stay"), ("eval_stay_phases", "stay"),
     ("reach_speed", "reach"), ("reach_rest", "rest"), ("reach_top", "reachtop"), ("reach_moved", "moved"), ("reach_frame", "frame"), ("reach_yaw", "yaw"),
     ("diagonal", "diag"),
-    ("descend", "desc"), ("commits", "commit"), ("centre_commit", "centrecommit"), ("centre_height", "centre"), ("place_floor", "floor"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
+    ("descend", "desc"), ("commits", "commit"), ("centre_commit", "centrecommit"), ("centre_height", "centre"), ("place_floor", "floor"), ("release_commit", "releasecommit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
     ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("lift_cmd", "liftcmd"), ("recycle_order", "order"),
     ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"),

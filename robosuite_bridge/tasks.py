@@ -202,6 +202,12 @@ class TaskSpec:
     with the diagonals, ``reach_moved`` 0.01 and ``centre_commit``, seeds 30-34): 133 / 250 in the authors'
     episode, two seeds of five never placing a nut; at evaluation only on models trained without it 169 / 250
     against their 204."""
+    release_commit: bool = False
+    """Nut only (``PlaceDiscretizer.release_commits``): once place's release began, every choice is executed
+    (and recorded) as ``open`` until the fingers are wide, so the hand stays at the release point while the
+    nut slides down the peg.  Traced (round 56, ``place_grip`` 0.2, seed 33): three of three failures chose
+    ``+x*1`` as the command reached 0, valued 7.2 in the released cell, and pushed the unslid nut off the
+    peg.  False: off (every run before round 56)."""
     place_floor: float = 0.0
     """Nut only (``PlaceDiscretizer.floor_z``): the lowest object - goal height (m, below 0) to which place's
     moves lower the nut while it is held, so that it is not lowered onto the peg's top off the axis, where
@@ -391,6 +397,9 @@ class TaskSpec:
         if self.centre_height not in CENTRE_HEIGHTS or (self.centre_height != "held" and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: centre_height is one of {list(CENTRE_HEIGHTS)}, goal for "
                                      f"the place that centres the object before its release (Nut's); got {self.centre_height!r}")
+        if not isinstance(self.release_commit, bool) or (self.release_commit and self.name != "nut"):
+            raise ConfigurationError(f"task {self.name!r}: release_commit is on or off (a bool) of the place that "
+                                     f"centres the object before its release (Nut's), got {self.release_commit!r}")
         if isinstance(self.place_floor, bool) or not -0.06 <= self.place_floor <= 0.0 or \
                 (self.place_floor and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: place_floor is a height below the goal in [-0.06, 0] (m; 0: "
@@ -885,7 +894,7 @@ class PlaceDiscretizer(_Phase):
         return self.grid.cells(np.column_stack([self.offset(F), F[:, W], F[:, CMD]]))
 
     def start(self, F, ctx):
-        for k in ("release_at", "centre_z", "centring"):
+        for k in ("release_at", "centre_z", "centring", "releasing"):
             ctx.pop(k, None)
 
     def command(self, a, F, ctx):
@@ -922,9 +931,16 @@ class PlaceDiscretizer(_Phase):
         return np.r_[m[:3], 0.0 if abs(e) < 0.1 else np.sign(e)]
 
     def executed(self, a, F, ctx):
-        """``open`` for any choice once a centring step began and the release has not (``centre_commits``); else a."""
+        """``open`` for any choice once a centring step began and the release has not (``centre_commits``), or
+        once the release began while the fingers are not wider than ``edges_w[-1]``, for at most
+        ``release_steps`` choices (``release_commits``); else a."""
+        opening = int(np.flatnonzero(self.still)[0])
         if self.centre_commits and ctx.get("centring", 0) and "release_at" not in ctx:
-            return int(np.flatnonzero(self.still)[0])
+            return opening
+        if self.release_commits and "release_at" in ctx and ctx.get("releasing", 0) < self.release_steps \
+                and np.asarray(F).reshape(-1)[W] <= self.edges_w[-1]:
+            ctx["releasing"] = ctx.get("releasing", 0) + 1
+            return opening
         return a
 
     def __post_init__(self):
@@ -989,6 +1005,11 @@ class PlaceDiscretizer(_Phase):
     the height where that ``open`` began (``TaskSpec.centre_height`` goal; round 55).  Traced (round 55): a
     nut lowered onto the peg's top 4-5 mm off the axis (3.2 cm below the goal, the handle 8 mm above the
     peg) did not move as the centring moved the hand, and its release there left it beside the peg."""
+    release_commits: bool = False
+    """Once the phase's release began, every choice is executed (and recorded) as ``open`` while the fingers
+    are not wider than ``edges_w[-1]``, for at most ``release_steps`` choices (``TaskSpec.release_commit``;
+    round 56)."""
+    release_steps: int = 12
     floor_z: float = 0.0
     """< 0: before the phase's release, a move's -z command is raised to at most lower the object to the
     goal's height + ``floor_z`` at OSC's nominal 5 cm per unit command (``TaskSpec.place_floor``; round 56).
@@ -1113,7 +1134,8 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
                                                 random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
                                                 centre_commits=spec.centre_commit,
-                                                centre_to_goal=spec.centre_height == "goal", floor_z=spec.place_floor)
+                                                centre_to_goal=spec.centre_height == "goal", floor_z=spec.place_floor,
+                                                release_commits=spec.release_commit)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
                                hold_open=spec.commits, grip=spec.place_grip))

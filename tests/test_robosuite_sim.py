@@ -268,6 +268,40 @@ def test_nut_place_floor_keeps_a_nut_lowered_off_the_axis_above_the_peg_top():
         env.close()
 
 
+def test_nut_release_commit_holds_the_hand_while_the_released_nut_slides_down():
+    """Released on the peg's axis 2.5 cm below the goal (placement [7, 2000000]), a policy that chooses ``+x*1`` at
+    every step after the release pushes the nut off the peg (the route of round 56's traced failures with ``place_grip`` 0.2);
+    with ``release_commit`` the choices are executed as ``open`` until the fingers are wide and the nut slides down
+    the peg (measured: placed in 9 steps)."""
+    import dataclasses
+
+    from robosuite_bridge.diagnose import _servo, scripted_grasp
+    from robosuite_bridge.discretize import HAND
+    from robosuite_bridge.tasks import GOAL, OBJ, TASKS, TaskEnv, phases_for, send_command
+
+    free = phases_for(dataclasses.replace(TASKS["nut"], centre_commit=True))[-1]
+    env = TaskEnv("nut", 0)
+    try:
+        placed = {}
+        for commit in (False, True):
+            P = dataclasses.replace(free, release_commits=commit)
+            push = [P.action_name(a) for a in range(P.n_actions)].index("+x*1")
+            opening = int(np.flatnonzero(P.still)[0])
+            scripted_grasp(env, [7, 2_000_000], 0.15)
+            F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - np.array([0.001, 0.0, -0.025])), 1.0, 40)
+            ctx: dict = {}
+            P.start(F, ctx)
+            for a in [opening] + [push] * 20:
+                F = env.feature_vector()
+                send_command(env, P.command(P.executed(a, F, ctx), F, ctx), P.hold_yaw)
+                if env.success():
+                    break
+            placed[commit] = bool(env.success())
+        assert placed == {False: False, True: True}
+    finally:
+        env.close()
+
+
 def test_nut_place_turns_a_handle_pointing_away_sideways_and_keeps_the_nut():
     """Fix 25 (``TaskSpec.turn_handle``): after a scripted grasp and rise, closed-grip place
     commands (the yaw held) turn the handle off the +x half-plane onto the nearer of +-90

@@ -1733,6 +1733,46 @@ def test_centre_height_goal_centres_the_nut_at_the_goals_height():
         study.baseline_spec("nut", spec)
 
 
+def test_release_commit_holds_the_hand_until_the_fingers_are_wide():
+    """TaskSpec.release_commit (round 56): once place's release began, every choice is executed as ``open`` (the
+    hand held at the release point, the gripper opening) while the fingers are not yet wider than the width edge,
+    for at most ``release_steps`` steps; then the choices are free again.  Before the release, and without it,
+    a move is a move.  Nut only, a bool; the baseline refuses it; it names its held-out CSVs."""
+    import argparse
+
+    from robosuite_bridge import study
+
+    P, off_P = phases_for(replace(TASKS["nut"], release_commit=True))[2], phases_for("nut")[2]
+    assert P == replace(off_P, release_commits=True) and not off_P.release_commits
+    OPEN = int(np.flatnonzero(P.still)[0])
+    goal = (0.0, 0.0, TABLE + 0.17)
+    near = fv([0.001, 0.0, 1.0], [0.001, 0.0, goal[2] - 0.03], 0.05, 1.0, goal)  # within 2 mm: released at once
+    wide = fv([0.001, 0.0, 1.0], [0.001, 0.0, goal[2] - 0.03], P.edges_w[-1] + 0.002, -1.0, goal)
+    for ph, after in ((P, OPEN), (off_P, 0)):
+        ctx: dict = {}
+        ph.start(near, ctx)
+        assert ph.executed(0, near, ctx) == 0  # before the release: a move
+        ph.command(ph.executed(OPEN, near, ctx), near, ctx)
+        assert "release_at" in ctx
+        assert ph.executed(0, near, ctx) == after and ph.executed(0, wide, ctx) == 0
+    ctx = {}
+    P.start(near, ctx)
+    P.command(OPEN, near, ctx)
+    assert [P.executed(0, near, ctx) for _ in range(P.release_steps + 1)] == [OPEN] * P.release_steps + [0]
+    P.start(near, ctx)
+    assert P.executed(0, near, ctx) == 0  # a new phase: not committed
+    for task, bad in (("can", True), ("stack", True), ("nut", "on")):
+        with pytest.raises(ConfigurationError, match="release_commit is on or off"):
+            replace(TASKS[task], release_commit=bad)
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(["--release-commit", "on"])) == {"release_commit": True}
+    spec = replace(TASKS["nut"], release_commit=True)
+    assert study.heldout_name("nut", spec) == "heldout_releasecommiton.csv"
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.baseline_spec("nut", spec)
+
+
 def test_place_floor_keeps_the_held_nut_above_the_pegs_top():
     """TaskSpec.place_floor (round 56): while place holds the nut (before the phase's release) a move's -z command
     is raised so that, at OSC's nominal 5 cm per unit command, it lowers the nut no lower than the goal + floor:
