@@ -178,7 +178,10 @@ class TaskSpec:
     round 51 (confirmed there on fresh seeds 57-61: the 0.9 half in the authors' episode at 25,099 steps,
     the final models 236 / 250 there against a fresh default's 222, one-sided McNemar p 0.006; over its
     three trained draws 698 / 750 against 671, p 0.003); every Can run before it: None (round 50's
-    trained draws excepted: 225 / 250 against 227 on seeds 47-51, 237 against 222 on fresh 52-56)."""
+    trained draws excepted: 225 / 250 against 227 on seeds 47-51, 237 against 222 on fresh 52-56).
+    Nut: not kept (round 56, trained with the diagonals, ``reach_moved`` 0.01 and ``centre_commit``,
+    seeds 30-34): 220 / 250 in the authors' episode against 226 without it; the fingers part before the
+    released nut has slid, and a move chosen then pushed it off the peg."""
     place_commit: bool | None = None
     """Place's release commits (``PlaceDiscretizer.hold_open``): after the phase's first ``open`` every
     move keeps the gripper opening.  None: the task's own (``commits``), as before the field existed
@@ -206,14 +209,19 @@ class TaskSpec:
     """Nut only (``PlaceDiscretizer.release_commits``): once place's release began, every choice is executed
     (and recorded) as ``open`` until the fingers are wide, so the hand stays at the release point while the
     nut slides down the peg.  Traced (round 56, ``place_grip`` 0.2, seed 33): three of three failures chose
-    ``+x*1`` as the command reached 0, valued 7.2 in the released cell, and pushed the unslid nut off the
-    peg.  False: off (every run before round 56)."""
+    ``+x*1`` as the command reached 0, and pushed the unslid nut off the peg.  False: off (every run before
+    round 56).  An option, a candidate not confirmed (round 56, with the diagonals, ``reach_moved`` 0.01 and
+    ``centre_commit``, the authors' episode): seeds 30-34 placed 238 / 250 against 226 without it (McNemar
+    one-sided p 0.029; 0.9 at 20,081 steps, last checkpoint 0.96), seeds 25-29 230 against 227 (p 0.711)."""
     place_floor: float = 0.0
     """Nut only (``PlaceDiscretizer.floor_z``): the lowest object - goal height (m, below 0) to which place's
     moves lower the nut while it is held, so that it is not lowered onto the peg's top off the axis, where
     centring moves the hand and not the nut (round 55; 40 of the 102 failed exploit place phases of its arm
     never opened and ended 3 cm or more below the goal, 5 mm or more off the axis).  0: off (every run
-    before round 56)."""
+    before round 56).  An option, not kept: trained at -0.025 (round 56, with the diagonals, ``reach_moved``
+    0.01 and ``centre_commit``) its seeds 30-32 placed 107 / 150 in the authors' episode against 132 without
+    it.  The floor holds at any distance from the peg, and place begins with the nut below it (3.9 cm below
+    the goal, 34 cm away), where ``-z`` then does nothing and a policy chose it to the episode's end."""
     transport_y: tuple[float, ...] = ()
     """Can: transport's y edges (``TransportDiscretizer.edges_y``; they must contain its ``cross_y``).
     () : the default 10 cm bins, in which a 2 cm step of ``+y`` mostly stays in its cell (docs,
