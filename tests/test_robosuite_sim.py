@@ -229,6 +229,35 @@ def test_nut_open_centring_places_a_nut_released_off_the_axis():
         env.close()
 
 
+def _held_over_the_peg(env, P, offset) -> dict:
+    """Grasp Nut's nut (placement [7, 2000000]), carry it to the goal + ``offset`` and start place ``P``: its ctx."""
+    from robosuite_bridge.diagnose import _servo, scripted_grasp
+    from robosuite_bridge.discretize import HAND
+    from robosuite_bridge.tasks import GOAL, OBJ
+
+    scripted_grasp(env, [7, 2_000_000], 0.15)
+    F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - np.asarray(offset)), 1.0, 40)
+    ctx: dict = {}
+    P.start(F, ctx)
+    return ctx
+
+
+def _place_steps(env, P, ctx, actions) -> list[float]:
+    """Send place ``P``'s command for each of ``actions`` (as ``P.executed`` makes it) until robosuite's success;
+    the object - goal height after each step."""
+    from robosuite_bridge.tasks import GOAL, OBJ, send_command
+
+    dz = []
+    for a in actions:
+        F = env.feature_vector()
+        send_command(env, P.command(P.executed(a, F, ctx), F, ctx), P.hold_yaw)
+        F = env.feature_vector()
+        dz.append(float(F[OBJ][2] - F[GOAL][2]))
+        if env.success():
+            break
+    return dz
+
+
 def test_nut_place_floor_keeps_a_nut_lowered_off_the_axis_above_the_peg_top():
     """Carried 8 mm off the peg's axis 1 cm below the goal, ten steps of place's ``-z*1`` lower the nut past 3 cm
     below the goal, the height of the nut round 55's trace found stuck on the peg's top (measured: to -4.9 cm);
@@ -236,9 +265,7 @@ def test_nut_place_floor_keeps_a_nut_lowered_off_the_axis_above_the_peg_top():
     phase's ``open`` then places it."""
     import dataclasses
 
-    from robosuite_bridge.diagnose import _servo, scripted_grasp
-    from robosuite_bridge.discretize import HAND
-    from robosuite_bridge.tasks import GOAL, OBJ, TaskEnv, phases_for, send_command
+    from robosuite_bridge.tasks import TaskEnv, phases_for
 
     free = phases_for("nut")[-1]
     env = TaskEnv("nut", 0)
@@ -247,21 +274,10 @@ def test_nut_place_floor_keeps_a_nut_lowered_off_the_axis_above_the_peg_top():
         for floor in (0.0, -0.025):
             P = dataclasses.replace(free, floor_z=floor)
             down = [P.action_name(a) for a in range(P.n_actions)].index("-z*1")
-            opening = int(np.flatnonzero(P.still)[0])
-            scripted_grasp(env, [7, 2_000_000], 0.15)
-            F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - np.array([0.008, 0.0, -0.01])), 1.0, 40)
-            ctx: dict = {}
-            P.start(F, ctx)
-            z = []
-            for _ in range(10):
-                send_command(env, P.command(down, env.feature_vector(), ctx), P.hold_yaw)
-                z.append(env.feature_vector()[OBJ][2] - env.feature_vector()[GOAL][2])
-            lowest[floor] = min(z)
+            ctx = _held_over_the_peg(env, P, (0.008, 0.0, -0.01))
+            lowest[floor] = min(_place_steps(env, P, ctx, [down] * 10))
             if floor:
-                for _ in range(25 + P.centre_steps):
-                    send_command(env, P.command(opening, env.feature_vector(), ctx), P.hold_yaw)
-                    if env.success():
-                        break
+                _place_steps(env, P, ctx, [int(np.flatnonzero(P.still)[0])] * (25 + P.centre_steps))
                 assert env.success()
         assert lowest[0.0] <= -0.03 < lowest[-0.025]
     finally:
@@ -275,9 +291,7 @@ def test_nut_release_commit_holds_the_hand_while_the_released_nut_slides_down():
     the peg (measured: placed in 9 steps)."""
     import dataclasses
 
-    from robosuite_bridge.diagnose import _servo, scripted_grasp
-    from robosuite_bridge.discretize import HAND
-    from robosuite_bridge.tasks import GOAL, OBJ, TASKS, TaskEnv, phases_for, send_command
+    from robosuite_bridge.tasks import TASKS, TaskEnv, phases_for
 
     free = phases_for(dataclasses.replace(TASKS["nut"], centre_commit=True))[-1]
     env = TaskEnv("nut", 0)
@@ -286,16 +300,8 @@ def test_nut_release_commit_holds_the_hand_while_the_released_nut_slides_down():
         for commit in (False, True):
             P = dataclasses.replace(free, release_commits=commit)
             push = [P.action_name(a) for a in range(P.n_actions)].index("+x*1")
-            opening = int(np.flatnonzero(P.still)[0])
-            scripted_grasp(env, [7, 2_000_000], 0.15)
-            F = _servo(env, lambda F: F[HAND] - (F[OBJ] - F[GOAL] - np.array([0.001, 0.0, -0.025])), 1.0, 40)
-            ctx: dict = {}
-            P.start(F, ctx)
-            for a in [opening] + [push] * 20:
-                F = env.feature_vector()
-                send_command(env, P.command(P.executed(a, F, ctx), F, ctx), P.hold_yaw)
-                if env.success():
-                    break
+            ctx = _held_over_the_peg(env, P, (0.001, 0.0, -0.025))
+            _place_steps(env, P, ctx, [int(np.flatnonzero(P.still)[0])] + [push] * 20)
             placed[commit] = bool(env.success())
         assert placed == {False: False, True: True}
     finally:

@@ -1657,14 +1657,28 @@ def test_nut_open_centres_the_nut_over_the_goal_before_releasing():
     assert P.command(OPEN, off, ctx)[3] == 1.0  # a new phase centres again
 
 
+def _nut_option_named_and_refused(args: list[str], over: dict, csv: str) -> None:
+    """A Nut place option: ``args`` parse to the ``TaskSpec`` fields ``over``, which name the held-out CSV ``csv``,
+    and the baseline refuses them."""
+    import argparse
+
+    from robosuite_bridge import study
+
+    ap = argparse.ArgumentParser()
+    study.add_phase_options(ap)
+    assert study.phase_overrides(ap.parse_args(args)) == over
+    spec = replace(TASKS["nut"], **over)
+    assert study.heldout_name("nut", spec) == csv
+    with pytest.raises(ConfigurationError, match="not the baseline"):
+        study.baseline_spec("nut", spec)
+
+
 def test_centre_commit_runs_the_centring_on_to_the_release():
     """TaskSpec.centre_commit (round 55): after place's first centring step every choice is executed as
     ``open`` until the release begins, so the centring runs on (the height held where it began) and the
     nut is released; without it a move chosen between centring steps is executed.  After the release the
     choices are free again (``hold_open`` keeps the gripper opening).  Nut only, a bool; the baseline
     refuses it; it names its held-out CSVs."""
-    import argparse
-
     from robosuite_bridge import study
 
     P, off_P = phases_for(replace(TASKS["nut"], centre_commit=True))[2], phases_for("nut")[2]
@@ -1696,13 +1710,7 @@ def test_centre_commit_runs_the_centring_on_to_the_release():
 
     with pytest.raises(ConfigurationError, match="centring that is off"):
         PlaceDiscretizer(centre_commits=True)
-    ap = argparse.ArgumentParser()
-    study.add_phase_options(ap)
-    assert study.phase_overrides(ap.parse_args(["--centre-commit", "on"])) == {"centre_commit": True}
-    spec = replace(TASKS["nut"], centre_commit=True)
-    assert study.heldout_name("nut", spec) == "heldout_centrecommiton.csv"
-    with pytest.raises(ConfigurationError, match="not the baseline"):
-        study.baseline_spec("nut", spec)
+    _nut_option_named_and_refused(["--centre-commit", "on"], {"centre_commit": True}, "heldout_centrecommiton.csv")
     assert study.baseline_spec("nut", replace(TASKS["nut"], centre_commit=False)) == study.baseline_spec("nut", TASKS["nut"])
 
 
@@ -1710,8 +1718,6 @@ def test_centre_height_goal_centres_the_nut_at_the_goals_height():
     """TaskSpec.centre_height goal (round 55): the centring steps servo the nut's height to the goal's
     (a nut 5 mm below it: up, gain ``centre_gain``; above it: down) instead of holding the height where that
     ``open`` began; xy as before, the grip closed; the release unchanged.  Nut only; the baseline refuses it."""
-    from robosuite_bridge import study
-
     held, P = phases_for("nut")[2], phases_for(replace(TASKS["nut"], centre_height="goal"))[2]
     assert P == replace(held, centre_to_goal=True) and not held.centre_to_goal
     OPEN = int(np.flatnonzero(P.still)[0])
@@ -1727,10 +1733,7 @@ def test_centre_height_goal_centres_the_nut_at_the_goals_height():
     for task, bad in (("can", "goal"), ("nut", "up"), ("stack", "goal")):
         with pytest.raises(ConfigurationError, match="centre_height is one of"):
             replace(TASKS[task], centre_height=bad)
-    spec = replace(TASKS["nut"], centre_height="goal")
-    assert study.heldout_name("nut", spec) == "heldout_centregoal.csv"
-    with pytest.raises(ConfigurationError, match="not the baseline"):
-        study.baseline_spec("nut", spec)
+    _nut_option_named_and_refused(["--centre-height", "goal"], {"centre_height": "goal"}, "heldout_centregoal.csv")
 
 
 def test_release_commit_holds_the_hand_until_the_fingers_are_wide():
@@ -1738,10 +1741,6 @@ def test_release_commit_holds_the_hand_until_the_fingers_are_wide():
     hand held at the release point, the gripper opening) while the fingers are not yet wider than the width edge,
     for at most ``release_steps`` steps; then the choices are free again.  Before the release, and without it,
     a move is a move.  Nut only, a bool; the baseline refuses it; it names its held-out CSVs."""
-    import argparse
-
-    from robosuite_bridge import study
-
     P, off_P = phases_for(replace(TASKS["nut"], release_commit=True))[2], phases_for("nut")[2]
     assert P == replace(off_P, release_commits=True) and not off_P.release_commits
     OPEN = int(np.flatnonzero(P.still)[0])
@@ -1764,13 +1763,7 @@ def test_release_commit_holds_the_hand_until_the_fingers_are_wide():
     for task, bad in (("can", True), ("stack", True), ("nut", "on")):
         with pytest.raises(ConfigurationError, match="release_commit is on or off"):
             replace(TASKS[task], release_commit=bad)
-    ap = argparse.ArgumentParser()
-    study.add_phase_options(ap)
-    assert study.phase_overrides(ap.parse_args(["--release-commit", "on"])) == {"release_commit": True}
-    spec = replace(TASKS["nut"], release_commit=True)
-    assert study.heldout_name("nut", spec) == "heldout_releasecommiton.csv"
-    with pytest.raises(ConfigurationError, match="not the baseline"):
-        study.baseline_spec("nut", spec)
+    _nut_option_named_and_refused(["--release-commit", "on"], {"release_commit": True}, "heldout_releasecommiton.csv")
 
 
 def test_place_floor_keeps_the_held_nut_above_the_pegs_top():
@@ -1778,8 +1771,6 @@ def test_place_floor_keeps_the_held_nut_above_the_pegs_top():
     is raised so that, at OSC's nominal 5 cm per unit command, it lowers the nut no lower than the goal + floor:
     at 5 mm above it -z*1 becomes -0.1, at or below it 0; +z, the xy channels, the gripper, and every move after the
     release are unchanged.  Nut only (a negative height; 0 off); the baseline refuses it."""
-    from robosuite_bridge import study
-
     free, P = phases_for("nut")[2], phases_for(replace(TASKS["nut"], place_floor=-0.025))[2]
     assert P == replace(free, floor_z=-0.025) and free.floor_z == 0.0
     name = [P.action_name(a) for a in range(P.n_actions)]
@@ -1798,10 +1789,7 @@ def test_place_floor_keeps_the_held_nut_above_the_pegs_top():
     for task, bad in (("can", -0.025), ("stack", -0.025), ("nut", 0.01), ("nut", True)):
         with pytest.raises(ConfigurationError, match="place_floor is"):
             replace(TASKS[task], place_floor=bad)
-    spec = replace(TASKS["nut"], place_floor=-0.025)
-    assert study.heldout_name("nut", spec) == "heldout_floor-0.025.csv"
-    with pytest.raises(ConfigurationError, match="not the baseline"):
-        study.baseline_spec("nut", spec)
+    _nut_option_named_and_refused(["--place-floor", "-0.025"], {"place_floor": -0.025}, "heldout_floor-0.025.csv")
 
 
 def test_can_bins_and_nominal_priors():
