@@ -177,8 +177,8 @@ def _place_text(kind: str, c: dict) -> str:
     unint = c["centred"] - c["interrupted"]
     return (f"{kind} {c['phases']} place phases, {c['success']} succeeded; {c['centred']} centred, {c['interrupted']} "
             f"of them interrupted ({c['success_interrupted']} succeeded), {unint} not ({c['success_uninterrupted']} "
-            f"succeeded); {c['released']} released ({c['success_released']} succeeded), {c['dragged']} of them moved while still holding "
-            f"({c['success_dragged']} succeeded); failed: {c['fell']} fell, {c['unopened']} never opened "
+            f"succeeded); {c['released']} released ({c['success_released']} succeeded), {c['dragged']} of them moved "
+            f"while still holding ({c['success_dragged']} succeeded); failed: {c['fell']} fell, {c['unopened']} never opened "
             f"({c['unopened_low']} of them ended low, off the axis)")
 
 

@@ -330,9 +330,10 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     else a centring step (the grip held closed).  Per kind: ``phases``, ``success``; ``centred``, the phases
     with a centring step, ``interrupted``, the centred ones with a move chosen after their first centring
     step and before their first release (or the phase's end), and the successes of each
-    (``success_interrupted``, ``success_uninterrupted``); ``released`` and its successes (``success_released``); ``dragged``, the phases with a move chosen
-    after their first release while the command was still above 0, the fingers closed on the object (round 56),
-    and its successes (``success_dragged``); of the failures, ``fell`` (the
+    (``success_interrupted``, ``success_uninterrupted``); ``released`` and its successes
+    (``success_released``); ``dragged``, the phases with a move chosen after their first release while the
+    command was still above 0, the fingers closed on the object (round 56), and its successes
+    (``success_dragged``); of the failures, ``fell`` (the
     phase's abort at its last step), ``unopened`` (no ``open`` at all) and ``unopened_low``, those whose
     object ended ``low`` m or more below the goal and ``off`` m or more off its axis."""
     P = phases[-1]
