@@ -942,14 +942,17 @@ class PlaceDiscretizer(_Phase):
         """``open`` for any choice once a centring step began and the release has not (``centre_commits``), or
         once the release began while the fingers are not wider than ``edges_w[-1]``, for at most
         ``release_steps`` choices (``release_commits``); else a."""
-        opening = int(np.flatnonzero(self.still)[0])
-        if self.centre_commits and ctx.get("centring", 0) and "release_at" not in ctx:
-            return opening
-        if self.release_commits and "release_at" in ctx and ctx.get("releasing", 0) < self.release_steps \
-                and np.asarray(F).reshape(-1)[W] <= self.edges_w[-1]:
-            ctx["releasing"] = ctx.get("releasing", 0) + 1
-            return opening
+        if (self.centre_commits and ctx.get("centring", 0) and "release_at" not in ctx) or self._releasing(F, ctx):
+            return int(np.flatnonzero(self.still)[0])
         return a
+
+    def _releasing(self, F, ctx) -> bool:
+        """Whether this choice falls in the release's commitment (``release_commits``), counting it."""
+        if not self.release_commits or "release_at" not in ctx or ctx.get("releasing", 0) >= self.release_steps \
+                or np.asarray(F).reshape(-1)[W] > self.edges_w[-1]:
+            return False
+        ctx["releasing"] = ctx.get("releasing", 0) + 1
+        return True
 
     def __post_init__(self):
         if (self.centre_commits or self.centre_to_goal) and self.centre_xy <= 0:
