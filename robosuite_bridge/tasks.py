@@ -399,15 +399,13 @@ class TaskSpec:
         if self.place_commit is not None and (not isinstance(self.place_commit, bool) or "place" not in self.phases):
             raise ConfigurationError(f"task {self.name!r}: place_commit is on or off (a bool) of a place phase, got "
                                      f"{self.place_commit!r} (phases {list(self.phases)})")
-        if not isinstance(self.centre_commit, bool) or (self.centre_commit and self.name != "nut"):
-            raise ConfigurationError(f"task {self.name!r}: centre_commit is on or off (a bool) of the place that centres "
-                                     f"the object before its release (Nut's), got {self.centre_commit!r}")
+        for f in ("centre_commit", "release_commit"):  # Nut's commitments of its place
+            if not isinstance(v := getattr(self, f), bool) or (v and self.name != "nut"):
+                raise ConfigurationError(f"task {self.name!r}: {f} is on or off (a bool) of the place that centres "
+                                         f"the object before its release (Nut's), got {v!r}")
         if self.centre_height not in CENTRE_HEIGHTS or (self.centre_height != "held" and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: centre_height is one of {list(CENTRE_HEIGHTS)}, goal for "
                                      f"the place that centres the object before its release (Nut's); got {self.centre_height!r}")
-        if not isinstance(self.release_commit, bool) or (self.release_commit and self.name != "nut"):
-            raise ConfigurationError(f"task {self.name!r}: release_commit is on or off (a bool) of the place that "
-                                     f"centres the object before its release (Nut's), got {self.release_commit!r}")
         if isinstance(self.place_floor, bool) or not -0.06 <= self.place_floor <= 0.0 or \
                 (self.place_floor and self.name != "nut"):
             raise ConfigurationError(f"task {self.name!r}: place_floor is a height below the goal in [-0.06, 0] (m; 0: "
