@@ -68,6 +68,7 @@ nav:
       - Round 54: rounds/round_54.md
       - Round 55: rounds/round_55.md
       - Round 56: rounds/round_56.md
+      - Round 57: rounds/round_57.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
