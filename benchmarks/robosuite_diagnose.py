@@ -179,7 +179,8 @@ def _place_text(kind: str, c: dict) -> str:
             f"of them interrupted ({c['success_interrupted']} succeeded), {unint} not ({c['success_uninterrupted']} "
             f"succeeded); {c['released']} released ({c['success_released']} succeeded), {c['dragged']} of them moved "
             f"while still holding ({c['success_dragged']} succeeded); failed: {c['fell']} fell, {c['unopened']} never opened "
-            f"({c['unopened_low']} of them ended low, off the axis)")
+            f"({c['unopened_low']} of them ended low, off the axis; {c['unopened_low_beneath']} of those came within 3 cm of the axis "
+            f"only below the goal - 3 cm)")
 
 
 def main(argv=None) -> int:

@@ -323,7 +323,7 @@ def _released(data: TaskSamples, phases):
 
 
 def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2, low: float = 0.03,
-                 off: float = 0.005) -> dict:
+                 off: float = 0.005, near: float = 0.03) -> dict:
     """Round 55 (``PlaceDiscretizer.centre_xy``, ``TaskSpec.centre_commit``): how the place phases of a run's
     training episodes begun at or after ``after`` steps centred, released and failed, explore and exploit
     apart.  An ``open`` sample is a release where the gripper's accumulated command fell (or stayed at -1),
@@ -335,7 +335,9 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     command was still above 0, the fingers closed on the object (round 56), and its successes
     (``success_dragged``); of the failures, ``fell`` (the
     phase's abort at its last step), ``unopened`` (no ``open`` at all) and ``unopened_low``, those whose
-    object ended ``low`` m or more below the goal and ``off`` m or more off its axis."""
+    object ended ``low`` m or more below the goal and ``off`` m or more off its axis, and of these
+    ``unopened_low_beneath``, those never within ``near`` m of the axis higher than ``low`` below the goal,
+    where a floor held over the peg only would not have stopped the lowering (round 57)."""
     P = phases[-1]
     if not isinstance(P, PlaceDiscretizer):
         raise ConfigurationError(f"place phases need a place phase last, not {P.name}")
@@ -358,7 +360,8 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     interrupted, won, any_open, dragged = count(between), count(data.success[m]), count(opened), count(holding)
     centred, released = first_c < big, first_r < big
     last = np.flatnonzero(np.diff(inv, append=len(eps)))  # each phase's last sample
-    end = P.offset(F2[last])
+    o2 = P.offset(F2)
+    end, above = o2[last], count((np.hypot(o2[:, 0], o2[:, 1]) < near) & (o2[:, 2] > -low))
     fell = np.array([P.abort(f, {}) for f in F2[last]], dtype=bool)
     lowered = (end[:, 2] <= -low) & (np.hypot(end[:, 0], end[:, 1]) >= off)
     exploit = is_exploit(eps, exploit_every)
@@ -372,7 +375,8 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
                      "dragged": int((k & dragged).sum()),
                      "success_dragged": int((k & dragged & won).sum()), "fell": int((lost & fell).sum()),
                      "unopened": int((lost & ~any_open & ~fell).sum()),
-                     "unopened_low": int((lost & ~any_open & ~fell & lowered).sum())}
+                     "unopened_low": int((lost & ~any_open & ~fell & lowered).sum()),
+                     "unopened_low_beneath": int((lost & ~any_open & ~fell & lowered & ~above).sum())}
     return out
 
 

@@ -1990,7 +1990,8 @@ def test_place_phases_tell_centring_from_release_and_count_the_failures_ends():
     """``diagnose.place_phases`` (round 55): an ``open`` whose gripper command held is a centring step, one whose
     command fell (or stayed at -1) a release; a move after the first centring step and before the release
     interrupts it; a move after the release began, the command still above 0, drags (round 56); failures by how
-    they ended; episodes begun before ``after`` and other phases left out."""
+    they ended, the low ones never near the axis above the low line apart (round 57); episodes begun before
+    ``after`` and other phases left out."""
     from robosuite_bridge.diagnose import place_phases
 
     phases = phases_for("nut")
@@ -2007,18 +2008,20 @@ def test_place_phases_tell_centring_from_release_and_count_the_failures_ends():
         (3, 2, OPEN, [0.001, 0, 0], -1.0, -1.0, True),  # a release at -1: not centred
         (3, 2, 0, [0.001, 0, 0], -1.0, -1.0, False),  # a move after it, the fingers parted: not a drag
         (4, 2, 0, [0.02, 0, 0.01], 1.0, 1.0, False),  # never opened, not low
-        (5, 2, 0, [0.02, 0, -0.16], 1.0, 1.0, False)]  # fell, never opened: counted as fell
+        (5, 2, 0, [0.02, 0, -0.16], 1.0, 1.0, False),  # fell, never opened: counted as fell
+        (6, 2, 0, [0.05, 0, -0.04], 1.0, 1.0, False), (6, 2, 0, [0.02, 0, -0.01], 1.0, 1.0, False),  # far; near, high,
+        (6, 2, 0, [0.02, 0, -0.04], 1.0, 1.0, False)]  # then lowered there: low, not beneath (episode 2 is)
     F = np.array([fv(g, g, 0.05, r[4], g) for r in rows])
     F2 = np.array([fv(g + r[3], g + r[3], 0.05, r[5], g) for r in rows])
     d = TaskSamples(F, F2, np.array([r[1] for r in rows], np.int8), np.array([r[2] for r in rows], np.int16),
                     np.array([r[6] for r in rows]), np.array([r[0] for r in rows], np.int64))
     out = place_phases(d, phases, exploit_every=0)
     assert out["exploit"]["phases"] == 0
-    assert out["explore"] == {"phases": 6, "success": 2, "centred": 2, "interrupted": 1, "success_interrupted": 1,
+    assert out["explore"] == {"phases": 7, "success": 2, "centred": 2, "interrupted": 1, "success_interrupted": 1,
                               "success_uninterrupted": 0, "released": 3, "success_released": 2, "dragged": 1, "success_dragged": 0,
-                              "fell": 2, "unopened": 2, "unopened_low": 1}
+                              "fell": 2, "unopened": 3, "unopened_low": 2, "unopened_low_beneath": 1}
     later = place_phases(d, phases, after=3, exploit_every=0)["explore"]  # episode 0 began at step 0: left out
-    assert later["phases"] == 5 and later["interrupted"] == 0 and later["dragged"] == 1
+    assert later["phases"] == 6 and later["interrupted"] == 0 and later["dragged"] == 1
     with pytest.raises(ConfigurationError, match="place phase last"):
         place_phases(d, phases[:2])
 
