@@ -59,9 +59,11 @@
     python benchmarks/robosuite_diagnose.py outcomes --out DIR --task can --method recycle --seeds 15 --after 30000
     # Nut: how those episodes' place phases centred, released and failed (an open that keeps the grip closed is a
     # centring step): how many were centred, how many of those moved between centring and release, their success;
-    # the failures that fell, that never opened, and of those the ones that ended 3 cm or more below the goal, off its axis (round 55)
+    # the failures that fell, that never opened, and of those the ones that ended 3 cm or more below the goal, off its axis
+    # (round 55); --arrivals R: also the place phases by the object's height to the goal when it first came within R (m)
+    # of the goal's axis, and how many of them succeeded, pooled over the seeds (round 57)
     python benchmarks/robosuite_diagnose.py place --out DIR --task nut --seeds 5 --seed0 30 --after 15000 \
-        --diagonal reach,place --reach-moved 0.01 [--centre-commit on]
+        --diagonal reach,place --reach-moved 0.01 [--centre-commit on] [--arrivals 0.08]
 
     # is the lift's cell Markov in the fingers' motion over the last step?  G tests within
     # (cell, action) strata against permutations (--exact-cmd on: the exact command too), and
@@ -110,6 +112,7 @@ from robosuite_bridge.diagnose import (  # noqa: E402
     object_moves,
     object_pushed,
     pair_outcomes,
+    place_arrivals,
     place_phases,
     push_sides,
     raised_and_held,
@@ -235,6 +238,8 @@ def main(argv=None) -> int:
     ap.add_argument("--after", type=int, default=0, metavar="STEPS",
                     help="outcomes, place: the training episodes begun at or after STEPS training steps")
     ap.add_argument("--exploit-every", type=int, default=2, help="outcomes, place: the runs' --exploit-every")
+    ap.add_argument("--arrivals", type=float, default=None, metavar="R",
+                    help="place: also the place phases by the object's dz to the goal when first within R (m) of its axis")
     ap.add_argument("--perms", type=int, default=20, help="motion: permutations of the null")
     ap.add_argument("--exact-cmd", choices=("on", "off"), default="off",
                     help="motion: strata by the gripper's exact accumulated command too")
@@ -432,6 +437,15 @@ def main(argv=None) -> int:
                 pooled[kind] = {key: pooled.get(kind, {}).get(key, 0) + v for key, v in c.items()}
         print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, episodes begun at or after {a.after} "
               f"steps: " + "; ".join(_place_text(k, c) for k, c in pooled.items()))
+        if a.arrivals is not None:
+            rows = [place_arrivals(samples(s), phases, a.after, a.exploit_every, a.arrivals)
+                    for s in range(a.seed0, a.seed0 + a.seeds)]
+            print(f"the place phases by the object's dz to the goal when first within {a.arrivals:g} m of its axis:")
+            for kind in rows[0]:
+                for j, r in enumerate(rows[0][kind]):
+                    n, k = sum(x[kind][j]["n"] for x in rows), sum(x[kind][j]["success"] for x in rows)
+                    print(f"  {kind} dz [{r['lo']:g}, {r['hi']:g}): {k} / {n} succeeded"
+                          + (f" ({k / n:.3f})" if n else ""))
         return 0
     if a.what == "motion":
         i = next(k for k, ph in enumerate(phases) if isinstance(ph, LiftPhase))

@@ -338,19 +338,13 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
     object ended ``low`` m or more below the goal and ``off`` m or more off its axis, and of these
     ``unopened_low_beneath``, those never within ``near`` m of the axis higher than ``low`` below the goal,
     where a floor held over the peg only would not have stopped the lowering (round 57)."""
-    P = phases[-1]
-    if not isinstance(P, PlaceDiscretizer):
-        raise ConfigurationError(f"place phases need a place phase last, not {P.name}")
-    ep, first = data.episode, episode_starts(data, "place phases")
-    begun = np.repeat(first, np.diff(np.append(first, len(ep))))  # training steps before each sample's episode
-    m = (data.phase == len(phases) - 1) & (begun >= after)
-    e, F, F2 = ep[m], data.F[m], data.F2[m]
+    P, m, eps, inv = _place_samples(data, phases, after)
+    F, F2 = data.F[m], data.F2[m]
     opened = np.isin(data.action[m], np.flatnonzero(P.still))
     c0, c1 = F[:, CMD], F2[:, CMD]
     release = opened & ((c1 < c0 - 0.05) | ((c0 <= -0.95) & (c1 <= -0.95)))
     centring = opened & ~release
-    eps, inv = np.unique(e, return_inverse=True)
-    pos, big = np.arange(len(e)), len(e) + 1
+    pos, big = np.arange(len(inv)), len(inv) + 1
     first_c, first_r = np.full(len(eps), big), np.full(len(eps), big)
     np.minimum.at(first_c, inv[centring], pos[centring])
     np.minimum.at(first_r, inv[release], pos[release])
@@ -378,6 +372,41 @@ def place_phases(data: TaskSamples, phases, after: int = 0, exploit_every: int =
                      "unopened_low": int((lost & ~any_open & ~fell & lowered).sum()),
                      "unopened_low_beneath": int((lost & ~any_open & ~fell & lowered & ~above).sum())}
     return out
+
+
+def _place_samples(data: TaskSamples, phases, after: int):
+    """The last (place) phase, the mask of its samples in training episodes begun at or after ``after`` steps,
+    their episodes and each sample's index among them."""
+    P = phases[-1]
+    if not isinstance(P, PlaceDiscretizer):
+        raise ConfigurationError(f"place phases need a place phase last, not {P.name}")
+    ep, first = data.episode, episode_starts(data, "place phases")
+    begun = np.repeat(first, np.diff(np.append(first, len(ep))))  # training steps before each sample's episode
+    m = (data.phase == len(phases) - 1) & (begun >= after)
+    eps, inv = np.unique(ep[m], return_inverse=True)
+    return P, m, eps, inv
+
+
+def place_arrivals(data: TaskSamples, phases, after: int = 0, exploit_every: int = 2, near: float = 0.08,
+                   edges=(-0.06, -0.05, -0.04, -0.03, -0.02, -0.01, 0.01)) -> dict:
+    """Round 57: the place phases of ``place_phases`` by the object's height below the goal (dz, m) after its
+    first step within ``near`` m of the goal's axis, binned by ``edges`` (the outermost bins open): per kind
+    (explore, exploit) a row per bin with its phases ``n`` and ``success`` among them; phases never that near
+    are left out."""
+    P, m, eps, inv = _place_samples(data, phases, after)
+    o = P.offset(data.F2[m])
+    pos = np.arange(len(inv))
+    first = np.full(len(eps), len(inv))
+    inside = np.hypot(o[:, 0], o[:, 1]) < near
+    np.minimum.at(first, inv[inside], pos[inside])
+    reached = first < len(inv)
+    dz = o[first[reached], 2]
+    won = (np.bincount(inv, weights=data.success[m], minlength=len(eps)) > 0)[reached]
+    b, exploit = np.digitize(dz, edges), is_exploit(eps[reached], exploit_every)
+    lo, hi = np.r_[-np.inf, edges], np.r_[edges, np.inf]
+    return {kind: [{"lo": float(lo[j]), "hi": float(hi[j]), "n": int((k & (b == j)).sum()),
+                    "success": int((k & (b == j) & won).sum())} for j in range(len(lo))]
+            for kind, k in (("explore", ~exploit), ("exploit", exploit))}
 
 
 def release_offsets(data: TaskSamples, phases) -> tuple[np.ndarray, np.ndarray]:

@@ -2026,6 +2026,30 @@ def test_place_phases_tell_centring_from_release_and_count_the_failures_ends():
         place_phases(d, phases[:2])
 
 
+def test_place_arrivals_bin_place_phases_by_the_height_they_came_near_the_axis_at():
+    """``diagnose.place_arrivals`` (round 57): each place phase by the object's dz after its first step within
+    ``near`` of the goal's axis (later steps, and phases never that near, left out), explore and exploit apart."""
+    from robosuite_bridge.diagnose import place_arrivals
+
+    phases = phases_for("nut")
+    g = np.array([0.0, 0.0, TABLE + 0.17])
+    rows = [  # (episode, phase, object - goal offset after the step, success); episodes 1 and 3 exploit
+        (0, 1, [0.01, 0, -0.045], False),  # the lift: not place's
+        (0, 2, [0.2, 0, -0.045], False), (0, 2, [0.07, 0, -0.045], False), (0, 2, [0.0, 0, -0.01], True),
+        (1, 2, [0.1, 0.05, 0.02], False), (1, 2, [0.0, 0.05, -0.035], False),  # first near (r 0.05) at -0.035
+        (2, 2, [0.0, 0.3, 0.0], False),  # never near
+        (3, 2, [0.0, 0.02, 0.005], True)]
+    F = np.array([fv(g, g, 0.05, 1.0, g) for _ in rows])
+    F2 = np.array([fv(g + r[2], g + r[2], 0.05, 1.0, g) for r in rows])
+    d = TaskSamples(F, F2, np.array([r[1] for r in rows], np.int8), np.zeros(len(rows), np.int16),
+                    np.array([r[3] for r in rows]), np.array([r[0] for r in rows], np.int64))
+    out = place_arrivals(d, phases, near=0.08, edges=(-0.04, 0.0, 0.01))
+    assert [(r["lo"], r["hi"]) for r in out["explore"]] == [(-np.inf, -0.04), (-0.04, 0.0), (0.0, 0.01), (0.01, np.inf)]
+    assert [(r["n"], r["success"]) for r in out["explore"]] == [(1, 1), (0, 0), (0, 0), (0, 0)]
+    assert [(r["n"], r["success"]) for r in out["exploit"]] == [(0, 0), (1, 0), (1, 1), (0, 0)]
+    assert sum(r["n"] for k in out.values() for r in k) == 3
+
+
 def test_lift_starts_give_how_far_the_object_was_pushed_before_it_was_lost():
     """``lift_starts``' ``pushed``: the largest hand-object xy distance after a lift step, the
     step that lost the object left out; ``lift --rows pushed=0.015`` bins the lifts by it."""
