@@ -210,9 +210,10 @@ class TaskSpec:
     (and recorded) as ``open`` until the fingers are wide, so the hand stays at the release point while the
     nut slides down the peg.  Traced (round 56, ``place_grip`` 0.2, seed 33): three of three failures chose
     ``+x*1`` as the command reached 0, and pushed the unslid nut off the peg.  False: off (every run before
-    round 56).  An option, a candidate not confirmed (round 56, with the diagonals, ``reach_moved`` 0.01 and
-    ``centre_commit``, the authors' episode): seeds 30-34 placed 238 / 250 against 226 without it (McNemar
-    one-sided p 0.029; 0.9 at 20,081 steps, last checkpoint 0.96), seeds 25-29 230 against 227 (p 0.711)."""
+    round 56).  An option (with the diagonals, ``reach_moved`` 0.01 and ``centre_commit``, the authors'
+    episode), confirmed on two draws of four: seeds 30-34 placed 238 / 250 against 226 without it (McNemar
+    one-sided p 0.029), 25-29 230 against 227 (p 0.711; round 56), 35-39 239 against 238, 40-44 232 against
+    210 (p 0.001; round 57); the four pooled 939 / 1,000 against 901 (p 0.001), the 0.9 half met on each."""
     place_floor: float = 0.0
     """Nut only (``PlaceDiscretizer.floor_z``): the lowest object - goal height (m, below 0) to which place's
     moves lower the nut while it is held, so that it is not lowered onto the peg's top off the axis, where
