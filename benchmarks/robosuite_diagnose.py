@@ -429,17 +429,18 @@ def main(argv=None) -> int:
               f"steps: " + "; ".join(_outcome_text(k, c) for k, c in pooled.items()))
         return 0
     if a.what == "place":
-        pooled = {}
+        pooled, rows = {}, []
         for seed in range(a.seed0, a.seed0 + a.seeds):
-            res = place_phases(samples(seed), phases, a.after, a.exploit_every)
+            data = samples(seed)
+            res = place_phases(data, phases, a.after, a.exploit_every)
+            if a.arrivals is not None:
+                rows.append(place_arrivals(data, phases, a.after, a.exploit_every, a.arrivals))
             print(f"{a.task}/{a.method} seed {seed}: " + "; ".join(_place_text(k, c) for k, c in res.items()))
             for kind, c in res.items():
                 pooled[kind] = {key: pooled.get(kind, {}).get(key, 0) + v for key, v in c.items()}
         print(f"{a.task}/{a.method} seeds {a.seed0}-{a.seed0 + a.seeds - 1}, episodes begun at or after {a.after} "
               f"steps: " + "; ".join(_place_text(k, c) for k, c in pooled.items()))
-        if a.arrivals is not None:
-            rows = [place_arrivals(samples(s), phases, a.after, a.exploit_every, a.arrivals)
-                    for s in range(a.seed0, a.seed0 + a.seeds)]
+        if rows:
             print(f"the place phases by the object's dz to the goal when first within {a.arrivals:g} m of its axis:")
             for kind in rows[0]:
                 for j, r in enumerate(rows[0][kind]):
