@@ -202,6 +202,8 @@ PHASE_OPTIONS = (
      "default: the task's, none)"),
     ("--place-y", "place_y", bin_edges, "E1,E2", "place's y edges (offsets from the goal, m; a leading minus "
      "needs --place-y=-0.3,...; default: its xy edges)"),
+    ("--place-z", "place_z", bin_edges, "E1,E2", "place's z edges (offsets from the goal, m; a leading minus "
+     "needs --place-z=-0.06,...; default: -0.06,-0.03,-0.01,0.01,0.03,0.08)"),
     ("--pessimism-by", "eval_pessimism_by", phase_values, "PHASE=C", "the evaluation models' c in the phases "
      "named (default: eval_pessimism in every phase)"),
     ("--pessimism-t", "eval_transition_by", phase_values, "PHASE=C", "the evaluation models' T of the phases "
@@ -639,7 +641,7 @@ HELDOUT_SUFFIXES = (
     ("descend", "desc"), ("commits", "commit"), ("centre_commit", "centrecommit"), ("centre_height", "centre"), ("place_floor", "floor"), ("release_commit", "releasecommit"), ("place_grip", "pgrip"), ("lift_brake", "brake"), ("lift_close", "close"),
     ("lift_close_hold", "closehold"), ("lift_close_cap", "closecap"), ("lift_hold_grip", "holdgrip"),
     ("lift_fingers", "fingers"), ("lift_offset", "offset"), ("lift_cmd", "liftcmd"), ("recycle_order", "order"),
-    ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"),
+    ("recycle_reach", "recyclereach"), ("recycle_at_rest", "atrest"), ("transport_y", "ty"), ("place_y", "py"), ("place_z", "pz"),
     ("eval_pessimism_by", "pby"), ("eval_transition_by", "pt"), ("transport_horizon", "th"), ("retry", "retry"),
     ("authors_episode", "authors"))
 """``heldout_name``'s suffixes, in file-name order: (``TaskSpec`` attribute, prefix), the value

@@ -232,6 +232,12 @@ class TaskSpec:
     An option (docs, round 37): Can's place cell y offset [-0.20, -0.10) holds bin 2's divider
     wall (y 0.27-0.29, the goal at 0.40), which stops a can carried below its top, while the
     cell's nearer part is free."""
+    place_z: tuple[float, ...] = ()
+    """Place's z edges (``PlaceDiscretizer.edges_z``, offsets from the goal, m); () : its default
+    (-0.06, -0.03, -0.01, 0.01, 0.03, 0.08).  An option (round 58): Nut's cell [-0.06, -0.03) holds
+    both a nut carried 3.1 cm below the goal, which clears the peg's top, and one at 5.9 cm, which
+    meets it; phases whose nut came within 8 cm of the axis more than 3 cm below the goal succeeded
+    249 / 292, the rest 858 / 883 (round 57, ``robosuite_diagnose.py place --arrivals 0.08``)."""
     transport_horizon: int = 30
     """Can: transport's horizon (``TransportDiscretizer.horizon``, steps); the field's 30 is the
     horizon of every run before round 34.  At ``+y*1``'s ~2.2 cm a step a hand at y -0.43 crosses
@@ -344,9 +350,10 @@ class TaskSpec:
             if unknown := sorted(set(named) - set(self.phases)):
                 raise ConfigurationError(f"task {self.name!r}: {key} names {unknown}, not among its phases "
                                          f"{list(self.phases)}")
-        if self.place_y and ("place" not in self.phases or list(self.place_y) != sorted(set(self.place_y))):
-            raise ConfigurationError(f"task {self.name!r}: place_y must be increasing edges of a place phase, "
-                                     f"got {self.place_y!r} (phases {list(self.phases)})")
+        for key in ("place_y", "place_z"):
+            if (edges := getattr(self, key)) and ("place" not in self.phases or list(edges) != sorted(set(edges))):
+                raise ConfigurationError(f"task {self.name!r}: {key} must be increasing edges of a place phase, "
+                                         f"got {edges!r} (phases {list(self.phases)})")
         if isinstance(self.raise_height, bool) or not 0.0 < self.raise_height < 0.5:
             raise ConfigurationError(f"task {self.name!r}: raise_height is the lift's rise in (0, 0.5) m above the "
                                      f"table column, got {self.raise_height!r}")
@@ -1147,6 +1154,7 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
                                                 centre_to_goal=spec.centre_height == "goal", floor_z=spec.place_floor,
                                                 release_commits=spec.release_commit)
                                if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
+                               edges_z=spec.place_z or PlaceDiscretizer.edges_z,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
                                hold_open=spec.commits, grip=spec.place_grip))
         else:

@@ -845,6 +845,31 @@ def test_place_y_splits_the_y_axis_alone():
         replace(TASKS["lift"], place_y=(0.1,))
 
 
+def test_place_z_splits_the_z_axis_alone():
+    """TaskSpec.place_z: place's dz edges, dx's and dy's unchanged; a nut 3.1 and one 5.9 cm below the goal share
+    the default's cell and are split by an edge at -0.045."""
+    from robosuite_bridge import study
+    from robosuite_bridge.tasks import GOAL, OBJ
+    zs = (-0.06, -0.045, -0.03, -0.01, 0.01, 0.03, 0.08)
+    nut = replace(TASKS["nut"], place_z=zs)
+    P0, P = phases_for("nut")[2], phases_for(nut)[2]
+    assert P.name == P0.name == "place" and P.edges_z == zs and P0.edges_z == zs[:1] + zs[2:]
+    assert P.grid.shape[2] == P0.grid.shape[2] + 1 and P.grid.shape[:2] == P0.grid.shape[:2]
+    assert P.edges_xy == P0.edges_xy and P.centre_commits == P0.centre_commits
+    F = np.zeros((2, N_TASK_FEAT))
+    F[:, GOAL] = [0.2, 0.1, 0.9]
+    F[:, OBJ] = [[0.25, 0.1, 0.9 - 0.031], [0.25, 0.1, 0.9 - 0.059]]
+    c0, c = P0.cells(F), P.cells(F)
+    assert c0[0] == c0[1] and c[0] != c[1]
+    assert np.unravel_index(c, P.grid.shape)[2].tolist() == [2, 1]
+    assert study.heldout_name("nut", nut) == "heldout_pz" + "-".join(f"{e:g}" for e in zs) + ".csv"
+    for bad in ((0.01, -0.01), (0.01, 0.01)):
+        with pytest.raises(ValueError, match="place_z"):
+            replace(TASKS["nut"], place_z=bad)
+    with pytest.raises(ValueError, match="place_z"):
+        replace(TASKS["lift"], place_z=(0.1,))
+
+
 def test_pessimism_rejects_bad_bounds():
     for bad in (dict(reward=-1.0), dict(reward=float("nan")), dict(stay=-1), dict(stay=1.5), dict(stay=True)):
         with pytest.raises(ValueError, match="Pessimism"):
