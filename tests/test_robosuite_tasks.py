@@ -838,11 +838,6 @@ def test_place_y_splits_the_y_axis_alone():
     assert c0[0] == c0[1] and c[0] != c[1]
     assert np.unravel_index(c, P.grid.shape)[1].tolist() == [2, 3]
     assert study.heldout_name("can", can) == "heldout_py" + "-".join(f"{e:g}" for e in ys) + ".csv"
-    for bad in ((0.1, -0.1), (0.1, 0.1)):
-        with pytest.raises(ValueError, match="place_y"):
-            replace(TASKS["can"], place_y=bad)
-    with pytest.raises(ValueError, match="place_y"):
-        replace(TASKS["lift"], place_y=(0.1,))
 
 
 def test_place_z_splits_the_z_axis_alone():
@@ -863,11 +858,16 @@ def test_place_z_splits_the_z_axis_alone():
     assert c0[0] == c0[1] and c[0] != c[1]
     assert np.unravel_index(c, P.grid.shape)[2].tolist() == [2, 1]
     assert study.heldout_name("nut", nut) == "heldout_pz" + "-".join(f"{e:g}" for e in zs) + ".csv"
+
+
+@pytest.mark.parametrize("key, task", [("place_y", "can"), ("place_z", "nut")])
+def test_place_edges_must_increase_in_a_place_phase(key, task):
+    """TaskSpec.place_y, place_z: edges that do not increase, or a task without place, are refused by name."""
     for bad in ((0.01, -0.01), (0.01, 0.01)):
-        with pytest.raises(ValueError, match="place_z"):
-            replace(TASKS["nut"], place_z=bad)
-    with pytest.raises(ValueError, match="place_z"):
-        replace(TASKS["lift"], place_z=(0.1,))
+        with pytest.raises(ValueError, match=key):
+            replace(TASKS[task], **{key: bad})
+    with pytest.raises(ValueError, match=key):
+        replace(TASKS["lift"], **{key: (0.1,)})
 
 
 def test_pessimism_rejects_bad_bounds():
