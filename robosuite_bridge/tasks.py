@@ -237,7 +237,9 @@ class TaskSpec:
     (-0.06, -0.03, -0.01, 0.01, 0.03, 0.08).  An option (round 58): Nut's cell [-0.06, -0.03) holds
     both a nut carried 3.1 cm below the goal, which clears the peg's top, and one at 5.9 cm, which
     meets it; phases whose nut came within 8 cm of the axis more than 3 cm below the goal succeeded
-    249 / 292, the rest 858 / 883 (round 57, ``robosuite_diagnose.py place --arrivals 0.08``)."""
+    249 / 292, the rest 858 / 883 (round 57, ``robosuite_diagnose.py place --arrivals 0.08``).  Not kept: an
+    edge at -0.045 on round 57's best arm (round 58) placed 233 / 250 against 232 (seeds 40-44) and 224 against 239
+    (35-39, McNemar p 0.017) in the authors' episode, its place phases succeeding less often at every height."""
     transport_horizon: int = 30
     """Can: transport's horizon (``TransportDiscretizer.horizon``, steps); the field's 30 is the
     horizon of every run before round 34.  At ``+y*1``'s ~2.2 cm a step a hand at y -0.43 crosses
