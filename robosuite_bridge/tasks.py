@@ -131,7 +131,9 @@ class TaskSpec:
     max(|dx|, |dy|) steps, not |dx| + |dy|, against the authors' time limits (round 46: Nut's
     successes took a median 66 of their 75 steps).  () : none, every move along one axis.  Nut's
     ``("reach", "place")`` is an option, not the default: round 48's fresh seeds 15-19 did not meet
-    the 0.9 half in the authors' episode (its final models 225 / 250 there, round 47's 226)."""
+    the 0.9 half in the authors' episode (its final models 225 / 250 there, round 47's 226).  Can (round 58, at
+    its default): ``("reach", "place")`` placed 232 / 250 against 236, reach pushing the can more often;
+    ``("place",)`` 243 against 236 and 246 against 237 on two draws (one-sided McNemar p 0.072, 0.018), an option."""
     descend: tuple[str, ...] = ()
     """The phases (of reach, transport, place) whose actions include the descending moves
     (``discretize.extra_moves``): each first-magnitude xy move (+-x, +-y, and the diagonals where
