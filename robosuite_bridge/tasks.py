@@ -1150,15 +1150,15 @@ def phases_for(task: str | TaskSpec, **over) -> tuple:
             # ~0.37 m short of it: release prior box 6 cm.  Can and Nut carry ~0.35 m: with
             # horizon 40 the successful place phases took median 33 / 36 steps, max 40 (cut
             # off; seed 0, 25k-30k steps), horizon 60 (measured, see docs)
-            out.append(replace(PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
-                               if spec.name == "can" else
-                               PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
-                                                random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
-                                                centre_commits=spec.centre_commit,
-                                                centre_to_goal=spec.centre_height == "goal", floor_z=spec.place_floor,
-                                                release_commits=spec.release_commit)
-                               if spec.name == "nut" else PlaceDiscretizer(), edges_y=spec.place_y,
-                               edges_z=spec.place_z or PlaceDiscretizer.edges_z,
+            P = (PlaceDiscretizer(edges_xy=WIDE_XY, release_box=(0.06, 0.05), horizon=60)
+                 if spec.name == "can" else
+                 PlaceDiscretizer(edges_xy=NUT_XY, horizon=60, release_hold_gain=2.0,
+                                  random_open_xy=0.05, centre_xy=0.002, hold_yaw=True,
+                                  centre_commits=spec.centre_commit,
+                                  centre_to_goal=spec.centre_height == "goal", floor_z=spec.place_floor,
+                                  release_commits=spec.release_commit)
+                 if spec.name == "nut" else PlaceDiscretizer())
+            out.append(replace(P, edges_y=spec.place_y, edges_z=spec.place_z or P.edges_z,
                                diagonal="place" in spec.diagonal, descend="place" in spec.descend,
                                hold_open=spec.commits, grip=spec.place_grip))
         else:
