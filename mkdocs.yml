@@ -70,6 +70,7 @@ nav:
       - Round 56: rounds/round_56.md
       - Round 57: rounds/round_57.md
       - Round 58: rounds/round_58.md
+      - Round 59: rounds/round_59.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
