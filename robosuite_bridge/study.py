@@ -274,7 +274,7 @@ def baseline_spec(task: str, spec: TaskSpec) -> TaskSpec:
     every baseline run (its one monolithic MDP has no reach of its own to fail, and its actions
     are the phases' along one axis): ``reach_moved``, ``reach_rest`` and ``reach_yaw`` 0, ``reach_frame`` world, ``diagonal`` and ``descend`` (),
     ``place_grip`` None whatever the task's defaults (Can's reach_moved since round 48, its place_grip since
-    51).  Refused where ``spec`` sets those to anything but off or the task's defaults, or ``place_commit``
+    51, its place diagonals since 59).  Refused where ``spec`` sets those to anything but off or the task's defaults, or ``place_commit``
     other than the task's, or ``authors_episode``."""
     d = TASKS[task]
     if spec.authors_episode or spec.commits != d.commits or \
@@ -645,7 +645,8 @@ HELDOUT_SUFFIXES = (
     ("eval_pessimism_by", "pby"), ("eval_transition_by", "pt"), ("transport_horizon", "th"), ("retry", "retry"),
     ("authors_episode", "authors"))
 """``heldout_name``'s suffixes, in file-name order: (``TaskSpec`` attribute, prefix), the value
-written by ``suffix_value``.  ``eval_stay_phases`` None or () is every phase: ``stayall``."""
+written by ``suffix_value``.  ``eval_stay_phases`` None or () is every phase: ``stayall``; any other () is
+``none``, as the command line writes it (``diagnone``: Can without its place diagonals)."""
 
 
 def suffix_value(v) -> str:
@@ -666,7 +667,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
     (``HELDOUT_SUFFIXES``), the held-out placements and the final model:
     ``heldout_p3_stay2_at0-1000000_upto25000.csv``."""
     d = TASKS[task]
-    parts = [pre + suffix_value(v or ("all",) if f == "eval_stay_phases" else v)
+    parts = [pre + suffix_value(v or ("all",) if f == "eval_stay_phases" else ("none",) if v == () else v)
              for f, pre in HELDOUT_SUFFIXES if (v := getattr(spec, f)) != getattr(d, f)]
     parts += ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

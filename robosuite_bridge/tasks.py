@@ -131,9 +131,11 @@ class TaskSpec:
     max(|dx|, |dy|) steps, not |dx| + |dy|, against the authors' time limits (round 46: Nut's
     successes took a median 66 of their 75 steps).  () : none, every move along one axis.  Nut's
     ``("reach", "place")`` is an option, not the default: round 48's fresh seeds 15-19 did not meet
-    the 0.9 half in the authors' episode (its final models 225 / 250 there, round 47's 226).  Can (round 58, at
-    its default): ``("reach", "place")`` placed 232 / 250 against 236, reach pushing the can more often;
-    ``("place",)`` 243 against 236 and 246 against 237 on two draws (one-sided McNemar p 0.072, 0.018), an option."""
+    the 0.9 half in the authors' episode (its final models 225 / 250 there, round 47's 226).  Can's default since
+    round 59 is ``("place",)``: against Can's previous default on the same seeds and placements (the authors'
+    episode) it placed 243 / 250 against 236 and 246 against 237 (round 58; one-sided McNemar p 0.072, 0.018), and
+    on fresh seeds 62-66 244 against 232 (round 59; p 0.008, confirmed), the place phase's successes a median 24
+    steps against 30.  ``("reach", "place")`` lost (round 58: 232 against 236, reach pushing the can more often)."""
     descend: tuple[str, ...] = ()
     """The phases (of reach, transport, place) whose actions include the descending moves
     (``discretize.extra_moves``): each first-magnitude xy move (+-x, +-y, and the diagonals where
@@ -469,7 +471,7 @@ TASKS = {
                     turn_handle=0.3, eval_stay=3, eval_stay_phases=("place",)),
     "can": TaskSpec("can", "PickPlaceCan", ("reach", "lift", "transport", "place"), 0.20, 0.20,
                     eval_stay=3, eval_stay_phases=("place",), lift_close=-0.25, lift_close_hold=2.0, reach_top=0.02,
-                    transport_horizon=45, reach_moved=0.01, place_grip=0.2),
+                    transport_horizon=45, reach_moved=0.01, place_grip=0.2, diagonal=("place",)),
 }
 
 

@@ -429,8 +429,8 @@ def test_reach_moved_is_a_small_distance_of_a_first_reach_and_not_retry():
 
 def test_the_baseline_runs_without_the_zigzags_reach_failure_and_diagonals():
     """``study.baseline_spec``: the monolithic MDP has neither (every baseline run), whatever the
-    task's defaults (Can's reach_moved since round 48, its place_grip since 51); set to anything else they
-    are refused."""
+    task's defaults (Can's reach_moved since round 48, its place_grip since 51, its place diagonals since
+    59); set to anything else they are refused."""
     from robosuite_bridge import study
 
     for task in TASKS:
@@ -439,7 +439,7 @@ def test_the_baseline_runs_without_the_zigzags_reach_failure_and_diagonals():
         assert b == replace(TASKS[task], reach_moved=0.0, diagonal=(), place_grip=None)
         assert study.baseline_spec(task, b) == b  # given off explicitly
     assert study.baseline_spec("can", TASKS["can"]) != TASKS["can"]
-    for bad in (replace(TASKS["can"], reach_moved=0.02), replace(TASKS["can"], diagonal=("place",)),
+    for bad in (replace(TASKS["can"], reach_moved=0.02), replace(TASKS["can"], diagonal=("reach", "place")),
                 replace(TASKS["can"], place_commit=True), replace(TASKS["can"], authors_episode=True)):
         with pytest.raises(ConfigurationError, match="not the baseline"):
             study.baseline_spec("can", bad)
@@ -514,10 +514,10 @@ def test_reach_moved_option_reaches_training_and_evaluation(tmp_path):
 
 def test_diagonal_moves_come_after_every_other_action_of_the_phases_named():
     """TaskSpec.diagonal: reach, transport and place get the four xy diagonals at their first
-    magnitude, appended, so every other action keeps its index, name and command; the default and
-    the phases not named are unchanged."""
+    magnitude, appended, so every other action keeps its index, name and command; the phases not
+    named are as without diagonals (Can's default names place since round 59)."""
     for task, named in (("nut", ("reach", "place")), ("can", ("transport",)), ("can", ("reach", "transport", "place"))):
-        base, diag = phases_for(task), phases_for(replace(TASKS[task], diagonal=named))
+        base, diag = phases_for(replace(TASKS[task], diagonal=())), phases_for(replace(TASKS[task], diagonal=named))
         for b, d in zip(base, diag):
             extra = 4 if b.name in named else 0
             assert d.n_actions == b.n_actions + extra
@@ -659,6 +659,11 @@ def test_diagonal_names_phases_that_move_the_hand_in_xy():
     assert study.phase_overrides(ap.parse_args(["--diagonal", "reach,place"])) == {"diagonal": ("reach", "place")}
     assert study.phase_overrides(ap.parse_args(["--diagonal", "none"])) == {"diagonal": ()}
     assert study.heldout_name("nut", replace(TASKS["nut"], diagonal=("reach", "place"))) == "heldout_diagreach-place.csv"
+    # Can's default since round 59 (place's diagonals); without them, as every Can run before it, "none"
+    assert TASKS["can"].diagonal == ("place",) and all(TASKS[t].diagonal == () for t in ("lift", "stack", "nut"))
+    assert study.heldout_name("can", replace(TASKS["can"], diagonal=())) == "heldout_diagnone.csv"
+    assert study.heldout_name("can", replace(TASKS["can"], diagonal=("place",))) == "heldout.csv"
+    assert study.heldout_name("nut", replace(TASKS["nut"], descend=("reach",))) == "heldout_descreach.csv"
 
 
 def test_authors_episode_is_not_retry():
