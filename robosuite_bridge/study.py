@@ -645,20 +645,20 @@ HELDOUT_SUFFIXES = (
     ("eval_pessimism_by", "pby"), ("eval_transition_by", "pt"), ("transport_horizon", "th"), ("retry", "retry"),
     ("authors_episode", "authors"))
 """``heldout_name``'s suffixes, in file-name order: (``TaskSpec`` attribute, prefix), the value
-written by ``suffix_value``.  ``eval_stay_phases`` None or () is every phase: ``stayall``; any other () is
-``none``, as the command line writes it (``diagnone``: Can without its place diagonals)."""
+written by ``suffix_value`` (``diagnone``: Can without its place diagonals).  ``eval_stay_phases`` None or ()
+is every phase: ``stayall``."""
 
 
 def suffix_value(v) -> str:
     """A setting as a file name writes it: ``on`` / ``off`` for a bool, ``off`` for None, %g for a
     number, a tuple's items joined by ``-`` and a pair's two by nothing (``(("place", 0.1),)`` ->
-    ``place0.1``)."""
+    ``place0.1``), ``none`` for (), as the command line writes it (``--diagonal none``)."""
     if v is None or isinstance(v, bool):
         return "on" if v else "off"
     if isinstance(v, (int, float)):
         return f"{v:g}"
     if isinstance(v, tuple):
-        return "-".join("".join(map(suffix_value, e)) if isinstance(e, tuple) else suffix_value(e) for e in v)
+        return "-".join("".join(map(suffix_value, e)) if isinstance(e, tuple) else suffix_value(e) for e in v) or "none"
     return str(v)
 
 
@@ -667,7 +667,7 @@ def heldout_name(task: str, spec: TaskSpec, placements=HELDOUT, upto: int | None
     (``HELDOUT_SUFFIXES``), the held-out placements and the final model:
     ``heldout_p3_stay2_at0-1000000_upto25000.csv``."""
     d = TASKS[task]
-    parts = [pre + suffix_value(v or ("all",) if f == "eval_stay_phases" else ("none",) if v == () else v)
+    parts = [pre + suffix_value(v or ("all",) if f == "eval_stay_phases" else v)
              for f, pre in HELDOUT_SUFFIXES if (v := getattr(spec, f)) != getattr(d, f)]
     parts += ([f"at{placements[0]}-{placements[1]}"] if tuple(placements) != HELDOUT else []) + \
         ([f"upto{upto}"] if upto is not None else [])

@@ -3366,8 +3366,8 @@ def test_phase_steps_split_the_recorded_episodes_by_outcome_and_phase(tmp_path, 
 def test_heldout_names_write_each_setting_once_in_the_files_order():
     from robosuite_bridge import study
 
-    assert [study.suffix_value(v) for v in (True, False, None, 0.01, 45, ("reach", "place"), (("place", 0.1), ("lift", 2.0)))] == \
-        ["on", "off", "off", "0.01", "45", "reach-place", "place0.1-lift2"]
+    assert [study.suffix_value(v) for v in (True, False, None, 0.01, 45, ("reach", "place"), (("place", 0.1), ("lift", 2.0)), ())] == \
+        ["on", "off", "off", "0.01", "45", "reach-place", "place0.1-lift2", "none"]
     for f, _ in study.HELDOUT_SUFFIXES:  # a renamed TaskSpec field fails here, not in a file name
         assert hasattr(TASKS["can"], f), f
     can = replace(TASKS["can"], reach_moved=0.0, eval_stay_phases=(), transport_horizon=30, place_y=(-0.2, -0.1),
