@@ -71,6 +71,7 @@ nav:
       - Round 57: rounds/round_57.md
       - Round 58: rounds/round_58.md
       - Round 59: rounds/round_59.md
+      - Round 60: rounds/round_60.md
       - 'Not done, through round 40': rounds/not_done_history.md
   - API reference: api.md
 plugins:
